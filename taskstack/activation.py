@@ -86,10 +86,12 @@ class SingularFilter:
 class Ramp:
     """An activation moving from one value to another over ``duration`` s with a cosine step.
 
-    ``start=None`` starts the ramp at the first time it is evaluated (the next control tick);
-    ``previous`` (the ramp being interrupted) gives the value until ``start`` and the starting value
-    at that moment, so that an insertion turns into a removal without a jump. The peak rate of change is
+    ``start=None`` starts the ramp at the next control tick: :meth:`begin` (called by the stack when
+    it advances to a tick) fixes it; until then the ramp holds its starting value. ``previous`` (the
+    ramp being interrupted) gives the value until ``start`` and the starting value at that moment,
+    so that an insertion turns into a removal without a jump. The peak rate of change is
     ``π |h_to − h_from| / (2 duration)`` per second; ``duration = 0`` switches at once.
+    :meth:`value` and :meth:`finished` are pure queries.
     """
 
     def __init__(
@@ -107,19 +109,26 @@ class Ramp:
         self.start = None if start is None else float(start)
         self._previous = previous
 
-    def value(self, t: float) -> float:
-        """Activation at time ``t``, s."""
+    def begin(self, t: float) -> None:
+        """Start a ramp scheduled for "the next tick" at ``t``, s (no effect once started)."""
         if self.start is None:
             self.start = float(t)
-        if self._previous is not None:
-            if t < self.start:  # scheduled for later: the interrupted ramp still runs
-                return self._previous.value(t)
-            self.h_from = self._previous.value(self.start)
-            self._previous = None
+
+    def _from(self) -> float:
+        """The value the ramp starts from (the interrupted ramp's value at the start)."""
+        if self._previous is None or self.start is None:
+            return self.h_from
+        return self._previous.value(self.start)
+
+    def value(self, t: float) -> float:
+        """Activation at time ``t``, s."""
+        if self.start is None or t < self.start:  # not started: the interrupted ramp still runs
+            return self._previous.value(t) if self._previous is not None else self.h_from
+        h_from = self._from()
         if self.duration == 0.0:
-            return self.h_to if t >= self.start else self.h_from
+            return self.h_to
         s = cosine_step((t - self.start) / self.duration)
-        return self.h_from + (self.h_to - self.h_from) * s
+        return h_from + (self.h_to - h_from) * s
 
     def finished(self, t: float) -> bool:
         """True once the ramp has reached its target (it has started and t ≥ start + duration)."""

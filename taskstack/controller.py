@@ -12,21 +12,25 @@ engine (:func:`taskstack.engine.solve`) turns the levels into τ.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
 from taskstack.engine import (
-    DEFAULT_MAX_TRANSITIONING,
+    DEFAULT_MAX_SUBSETS,
     DEFAULT_RANK_RTOL,
     Block,
     EngineResult,
     FilteredLevel,
     Method,
+    TransitionPlan,
+    check_options,
     solve,
 )
 from taskstack.errors import NonFiniteError, TaskError
@@ -39,8 +43,7 @@ from taskstack.tasks.base import TaskEvaluation
 __all__ = ["Controller", "TaskRecord", "TorqueRecord"]
 
 
-@dataclass(frozen=True)
-class TaskRecord:
+class TaskRecord(NamedTuple):
     """One task at one tick.
 
     Attributes:
@@ -51,7 +54,7 @@ class TaskRecord:
             was not evaluated (its ramp is 0: scheduled for later, or leaving).
         acceleration_error: f̂ − J A⁻¹ τ (m,), the part of the task's commanded acceleration the
             torque does not give it (m/s², rad/s², ...): nonzero when higher levels take the DOF it
-            needs, or while it is in transition; None if not evaluated.
+            needs, or while it is in transition; None if not evaluated or at h = 0.
         x, x_desired: the task's coordinates and their desired value (flat), for logs; None if the
             task defines none or was not evaluated. x_units: their units ("m", "rad", ...).
     """
@@ -91,7 +94,10 @@ class Controller:
         robot: a RobotDescription or the name of a registered robot.
         stack: the task stack; its tasks are bound (names resolved) here.
         dynamics: name of a registered dynamics backend, or a DynamicsBackend instance.
-        method, rank_rtol, max_transitioning: passed to :func:`taskstack.engine.solve`.
+        method, rank_rtol: passed to :func:`taskstack.engine.solve`.
+        max_subsets: the bound on a tick's work (leaves of the engine's branch tree); transitions
+            beyond it are combined by the ordered coupling, continuously, and reported in
+            ``record.engine.approximated`` (see :mod:`taskstack.engine`).
     """
 
     def __init__(
@@ -102,7 +108,7 @@ class Controller:
         dynamics: str | DynamicsBackend = "pinocchio",
         method: Method = "exact",
         rank_rtol: float = DEFAULT_RANK_RTOL,
-        max_transitioning: int = DEFAULT_MAX_TRANSITIONING,
+        max_subsets: int = DEFAULT_MAX_SUBSETS,
     ) -> None:
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         if not isinstance(self.robot, RobotDescription):
@@ -114,10 +120,12 @@ class Controller:
         self.dynamics: DynamicsBackend = dynamics
         self.stack = stack
         self.stack.bind(self.dynamics.model)
+        check_options(method, rank_rtol, max_subsets)
+        self._plan = TransitionPlan(max_subsets)
         self._solve_options = {
             "method": method,
             "rank_rtol": rank_rtol,
-            "max_transitioning": max_transitioning,
+            "max_subsets": max_subsets,
         }
 
     @property
@@ -137,51 +145,89 @@ class Controller:
         t = float(t)
         if not math.isfinite(t):
             raise NonFiniteError(f"time t must be finite, got {t}")
+        self.stack.advance(t)
         active = self.stack.active(t)
         state = self.dynamics.compute(q, dq, self.stack.frames())
         levels: list[Sequence[Block]] = []
         additive: list[tuple[float, TaskEvaluation]] = []
-        evaluated: dict[str, tuple[str, float, TaskEvaluation | None]] = {}
+        evaluated: list[tuple[str, str, float, TaskEvaluation | None]] = []
+        moving: list[str] = []
+        dropped = 0  # blocks at h = 0: left out here, counted in the engine's diagnostics
         for level, row in zip(self.stack.levels, active, strict=True):
             blocks: list[Block] = []
+            level_name = str(level.name)
             for item in row:
                 if item.ramp == 0.0:  # not yet in, or gone: not evaluated (a hold target waits)
-                    evaluated[item.task.name] = (str(level.name), 0.0, None)
+                    evaluated.append((item.task.name, level_name, 0.0, None))
                     continue
                 for name, evaluation in item.task.evaluate_parts(state, t):
-                    evaluated[name] = (str(level.name), item.ramp, evaluation)
+                    evaluated.append((name, level_name, item.ramp, evaluation))
                     h = evaluation.activation * item.ramp
+                    if h == 0.0:
+                        dropped += not item.task.additive
+                        continue
                     if item.task.additive:
                         additive.append((h, evaluation))
-                    else:
-                        blocks.append(
-                            Block(evaluation.jacobian, evaluation.compensated_command, h, name)
-                        )
+                        continue
+                    if h < 1.0:
+                        moving.append(name)
+                    blocks.append(
+                        Block.trusted(evaluation.jacobian, evaluation.compensated_command, h, name)
+                    )
             levels.append(
                 blocks if level.singular is None else FilteredLevel(blocks, level.singular)
             )
-        result = solve(state.mass, levels, **self._solve_options)
+        exact = self._plan.update(moving)
+        try:
+            result = solve(state.mass, levels, exact=exact, check=False, **self._solve_options)
+        except NonFiniteError:
+            _blame_non_finite(evaluated)
+            raise
+        if dropped:
+            result = dataclasses.replace(result, dropped=result.dropped + dropped)
         tau = result.tau
         for h, evaluation in additive:  # without priority: τ += h Jᵀ Λ f*  (spec §8)
-            if h > 0.0:
-                J = evaluation.jacobian
-                Lam = np.linalg.pinv(J @ state.solve_mass(J.T), rcond=1e-9, hermitian=True)
-                tau = tau + h * (J.T @ (Lam @ evaluation.command))
-        if not np.all(np.isfinite(tau)):
+            J = evaluation.jacobian
+            Lam = np.linalg.pinv(J @ state.solve_mass(J.T), rcond=1e-9, hermitian=True)
+            tau = tau + h * (J.T @ (Lam @ evaluation.command))
+        if additive and not np.all(np.isfinite(tau)):
+            _blame_non_finite(evaluated)
             raise NonFiniteError(f"additive tasks made the torque non-finite: {tau}")
         acceleration = state.solve_mass(tau)  # A⁻¹ τ
         records = {}
-        for name, (level_name, ramp, ev) in evaluated.items():
+        for name, level_name, ramp, ev in evaluated:
+            if ev is None:
+                records[name] = TaskRecord(level_name, 0.0, ramp, None, None)
+                continue
+            f = ev.compensated_command
             records[name] = TaskRecord(
                 level=level_name,
-                activation=0.0 if ev is None else ev.activation * ramp,
+                activation=ev.activation * ramp,
                 ramp=ramp,
-                error=None if ev is None else ev.error,
-                acceleration_error=(
-                    None if ev is None else ev.compensated_command - ev.jacobian @ acceleration
-                ),
-                x=None if ev is None else ev.x,
-                x_desired=None if ev is None else ev.x_desired,
-                x_units=() if ev is None else ev.x_units,
+                error=ev.error,
+                acceleration_error=None if f is None else f - ev.jacobian @ acceleration,
+                x=ev.x,
+                x_desired=ev.x_desired,
+                x_units=ev.x_units,
             )
         return TorqueRecord(time=t, tau=tau, tasks=MappingProxyType(records), engine=result)
+
+    def reset(self) -> None:
+        """Forget the transition plan (which blocks the work bound combines exactly): call
+        between runs that reuse this controller."""
+        self._plan.reset()
+
+
+def _blame_non_finite(evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None]]) -> None:
+    """Raise NonFiniteError naming the first task whose Jacobian or command is not finite."""
+    for name, _, _, ev in evaluated:
+        if ev is None:
+            continue
+        for what, value in (
+            ("jacobian", ev.jacobian),
+            ("drift", ev.drift),
+            ("command", ev.command),
+            ("compensated command", ev.compensated_command),
+        ):
+            if value is not None and not np.all(np.isfinite(value)):
+                raise NonFiniteError(f"task {name!r} {what} holds non-finite values: {value}")

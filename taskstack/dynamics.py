@@ -23,15 +23,44 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from taskstack._checks import as_array
 from taskstack.errors import TaskError, UnknownFrameError, UnknownJointError
 from taskstack.linalg import MassMatrix
 
-__all__ = ["DynamicsBackend", "DynamicsState", "FrameState", "ModelInfo", "read_only"]
+__all__ = [
+    "DynamicsBackend",
+    "DynamicsState",
+    "FrameState",
+    "ModelInfo",
+    "frozen",
+    "joint_vector",
+    "read_only",
+]
 
 
 def read_only(array: np.ndarray) -> np.ndarray:
     """Return ``array`` as a float array flagged non-writeable (a copy when it is not one already)."""
     out = np.array(array, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def frozen(array: np.ndarray) -> np.ndarray:
+    """Flag a fresh float array (a backend's own output, referenced nowhere else) non-writeable, in
+    place, without a copy; returns it."""
+    array.setflags(write=False)
+    return array
+
+
+def joint_vector(name: str, value: object, n: int) -> np.ndarray:
+    """A read-only copy of ``value`` as a finite float vector (n,): the check a backend makes on
+    the joint state it is given (ShapeError / NonFiniteError naming ``name``)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        out = value.copy()
+        if not np.isfinite(out).all():
+            as_array(name, out, (n,))  # raises NonFiniteError with the values
+    else:
+        out = np.array(as_array(name, value, (n,)))
     out.setflags(write=False)
     return out
 
@@ -139,15 +168,41 @@ class DynamicsState:
         object.__setattr__(self, "mass", MassMatrix(self.mass_matrix))
         object.__setattr__(self, "frames", MappingProxyType(dict(self.frames)))
 
+    @classmethod
+    def from_backend(
+        cls,
+        q: np.ndarray,
+        dq: np.ndarray,
+        mass_matrix: np.ndarray,
+        nonlinear: np.ndarray,
+        gravity: np.ndarray,
+        frames: dict[int, FrameState],
+    ) -> DynamicsState:
+        """A state from a backend's fresh arrays, without copies: q, q̇ read-only already (see
+        :func:`joint_vector`), A (n, n), b + g and g (n,) float arrays that nothing else references
+        (they are flagged read-only here). A is still checked (symmetric, positive definite)."""
+        state = object.__new__(cls)
+        setattr_ = object.__setattr__
+        setattr_(state, "q", q)
+        setattr_(state, "dq", dq)
+        setattr_(state, "mass_matrix", frozen(mass_matrix))
+        setattr_(state, "bias", frozen(nonlinear - gravity))
+        setattr_(state, "gravity", frozen(gravity))
+        setattr_(state, "frames", MappingProxyType(frames))
+        setattr_(state, "mass", MassMatrix(mass_matrix, trusted=True))
+        setattr_(state, "_nonlinear", frozen(nonlinear))
+        return state
+
     @property
     def nonlinear(self) -> np.ndarray:
         """b + g (n,), N·m."""
-        return self.bias + self.gravity
+        value = self.__dict__.get("_nonlinear")
+        return self.bias + self.gravity if value is None else value
 
     @functools.cached_property
     def nonlinear_acceleration(self) -> np.ndarray:
         """A⁻¹ (b + g) (n,), rad/s², computed once per state (every task's f̂ uses it)."""
-        return read_only(self.mass.solve(self.nonlinear))
+        return frozen(self.mass.solve(self.nonlinear))
 
     def solve_mass(self, rhs: np.ndarray) -> np.ndarray:
         """A⁻¹ rhs, by the Cholesky factor computed once for this state. rhs: (n,) or (n, k)."""

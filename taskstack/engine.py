@@ -1,8 +1,9 @@
 """The IDVA engine: joint torque for a hierarchy of prioritised tasks with continuous activations.
 
 This module works on plain arrays; it knows nothing of robots, frames or time. The mathematics is in
-``docs/idva-spec.md`` (a copy of the project's spec); equation numbers below are the paper's
-(Han and Park 2013).
+``docs/idva-spec.md``; equation numbers are the paper's (Han and Park 2013). It is the fast path;
+:mod:`taskstack.engine_reference` is the straightforward implementation it is tested against (same
+torque to round-off wherever the work bound below is not reached).
 
 Inputs
     ``A``        joint mass matrix, shape (n, n), symmetric positive definite.
@@ -18,38 +19,58 @@ Ordinary hierarchy ``τ*(S)`` (spec §2, the corrected eq. 12′), for the tasks
 
     τ_0 = 0,  N_0 = I
     M_k  = J_k N_{k−1}                      J_k: rows of every block of level k in S
-    Λ_k| = pinv(M_k A⁻¹ M_kᵀ)               truncated (see below)
+    Λ_k| = pinv(M_k A⁻¹ M_kᵀ)               truncated: eigenvalues ≤ rank_rtol · tr(J_k A⁻¹ J_kᵀ) dropped
     τ_k  = τ_{k−1} + M_kᵀ Λ_k| (f̂_k − J_k A⁻¹ τ_{k−1})
     N_k  = N_{k−1} − A⁻¹ M_kᵀ Λ_k| M_k
 
-The pseudo-inverse drops eigenvalues ≤ ``rank_rtol · tr(J_k A⁻¹ J_kᵀ)``: directions a level has
-lost to the levels above (numerical rank, not damping; near-singular directions are the business
-of a singular-direction task, spec §6).
+the lexicographic optimum of least ``τᵀ A⁻¹ τ``.
 
-It is the lexicographic optimum: each level's accelerations are met as well as the levels above
-allow, and among the torques that do so the one of least ``τᵀ A⁻¹ τ`` is returned. The paper prints
-eq. (12) without the coupling term ``− J_k A⁻¹ τ_{k−1}``; ``paper_literal=True`` reproduces that
-printed form for comparison only (no IDVA identity holds for it).
-
-IDVA (spec §3). Blocks with h = 0 are dropped (exactly: τ does not depend on them), blocks with
-h = 1 (the set F) are never branched, and the m transitioning blocks (0 < h < 1, the set M) combine
-by the closed form of the recursion (16)::
+IDVA (spec §3). Blocks with h = 0 are dropped exactly, blocks with h = 1 (the set F) are never
+branched, and the m transitioning blocks (0 < h < 1) combine by the closed form of the recursion (16)::
 
     τ = Σ_{P ⊆ M}  Π_{i∈P} h_i · Π_{j∈M∖P} (1 − h_j) · τ*(F ∪ P)
 
-the expectation of the ordinary controller when each transitioning task is on with probability h_i.
-It costs 2^m ordinary solves (``max_transitioning`` guards m). ``method="ordered"`` offers the
-spec's m + 1-solve approximation instead (exact for m ≤ 1 and at the vertices of the h-cube).
+the expectation of the ordinary controller when each transitioning block is on, independently, with
+probability h_i. A level with a :class:`SingularFilter` (spec §6) makes each eigen-direction of its
+``M A⁻¹ Mᵀ`` a sub-task of activation h(σ); fading directions branch like transitioning blocks.
 
-This is the straightforward reference implementation, kept simple on purpose: a fast path must be
-tested against it.
+How it is computed
+    * **Whitened coordinates.** With ``A = L Lᵀ`` (one Cholesky factor per tick), ``u = L⁻¹ τ`` and
+      ``J̃ = J L⁻ᵀ``, (12′) becomes an ordinary least-norm lexicographic least-squares problem:
+      ``M A⁻¹ Mᵀ = J̃ P J̃ᵀ`` with ``P`` the orthogonal projector onto what the levels above leave
+      free (``N = L⁻ᵀ P Lᵀ``), ``Δu = (J̃P)ᵀ Λ d``, ``P ← P − (J̃P)ᵀ Λ (J̃P)``, ``τ = L u``.
+    * **One tree, batched.** The subsets share every level above their first difference: the engine
+      walks the levels once, carrying a batch of partial solutions (u, P, weight) — one per branch
+      so far — and multiplies the batch only at a level that holds transitioning blocks or fading
+      directions. Each level is one stacked numpy pass over the batch; blocks that are off in a
+      branch have their rows zeroed (regularised on the diagonal), so every branch has the same
+      shapes. The torque is the weighted sum of the leaves: ``τ = L Σ_b w_b u_b``.
+    * **Cholesky-class inverses where the rank is certain, eigendecomposition only where it is
+      not.** A level whose rows are independent in the free space is inverted through its Gram
+      matrix; a level that takes every remaining degree of freedom (a posture level) through the
+      regularised normal matrix ``Mᵀ M + c (I − P)``. Each is accepted only with a certificate that
+      every eigenvalue is above the truncation threshold (``1 / ‖G⁻¹‖_F``, a lower bound of the
+      smallest eigenvalue); otherwise, and at every filtered level, the branch takes the exact
+      truncated eigendecomposition of the reference. Once no degree of freedom is left, the levels
+      below are not solved.
+
+Work bound (``max_subsets``). Exact IDVA costs 2^m ordinary solves. Transitioning blocks are exact
+while the number of leaves stays within ``max_subsets``; a block that *enters* transition when the
+bound is full joins a *surplus* set instead, whose blocks are switched on together by one shared
+uniform draw — the ordered form of spec §3, ``Σ_k (h_(k) − h_(k+1)) τ*(F ∪ first k)`` — at a cost
+of one extra leaf per surplus block. Any such coupling keeps τ continuous in every h and exact at
+the vertices of the h-cube (there the draw is deterministic); the choice of which blocks are exact is
+kept by a :class:`TransitionPlan` for as long as a block is in transition, so that it never changes
+while it would matter. Fading directions of a filtered level share what is left of the bound in each
+branch; beyond it the surplus directions of that branch are coupled the same way. Every result says
+how many items were approximated (``EngineResult.approximated``).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -57,8 +78,8 @@ import numpy as np
 
 from taskstack._checks import as_activation, as_array
 from taskstack.activation import SingularFilter
-from taskstack.errors import NonFiniteError, ShapeError, TooManyTransitionsError, ValueRangeError
-from taskstack.linalg import MassMatrix
+from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
+from taskstack.linalg import MassMatrix, cholesky_and_inverse
 
 __all__ = [
     "Block",
@@ -66,6 +87,7 @@ __all__ = [
     "FilteredLevel",
     "LevelDiagnostics",
     "SingularFilter",
+    "TransitionPlan",
     "hierarchy",
     "solve",
 ]
@@ -74,8 +96,11 @@ Method = Literal["exact", "ordered"]
 
 #: Relative eigenvalue threshold of the truncated pseudo-inverse (numerical rank, not damping).
 DEFAULT_RANK_RTOL = 1e-9
-#: Default bound on the number of blocks in transition at once (2**12 = 4096 solves).
-DEFAULT_MAX_TRANSITIONING = 12
+#: Default bound on the leaves (ordinary hierarchical solves) of one tick's exact part.
+DEFAULT_MAX_SUBSETS = 256
+#: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
+#: (their eigenspace does not depend on the basis eigh picks inside it).
+SIGMA_GROUPING_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -86,7 +111,7 @@ class Block:
         jacobian: task Jacobian J, shape (m, n).
         command: compensated command f̂ (m,), in the task's acceleration units (m/s², rad/s², ...).
         activation: h in [0, 1]; 0 drops the task exactly, 1 keeps it fully on.
-        name: optional label used in error messages and diagnostics.
+        name: optional label used in error messages, diagnostics and :class:`TransitionPlan`.
     """
 
     jacobian: np.ndarray
@@ -105,6 +130,19 @@ class Block:
         object.__setattr__(
             self, "activation", as_activation(f"{label} activation", self.activation)
         )
+
+    @classmethod
+    def trusted(
+        cls, jacobian: np.ndarray, command: np.ndarray, activation: float, name: str = ""
+    ) -> Block:
+        """A Block from values already checked (float arrays of shapes (m, n) and (m,), finite,
+        h a float in [0, 1]): the control loop's constructor, without re-validation."""
+        block = object.__new__(cls)
+        object.__setattr__(block, "jacobian", jacobian)
+        object.__setattr__(block, "command", command)
+        object.__setattr__(block, "activation", activation)
+        object.__setattr__(block, "name", name)
+        return block
 
     @property
     def dim(self) -> int:
@@ -155,7 +193,10 @@ class EngineResult:
         levels: one :class:`LevelDiagnostics` per input level, highest first.
         transitioning: number m of blocks with 0 < h < 1.
         dropped: number of blocks with h = 0 (left out exactly).
-        subsets_evaluated: ordinary hierarchical solves performed (2^m for ``"exact"``).
+        subsets_evaluated: ordinary hierarchical solves, i.e. leaves of the branch tree (2^m for
+            exact IDVA without fading directions).
+        approximated: transitioning blocks and fading directions combined by the ordered coupling
+            instead of independently (0: the torque is exact IDVA).
     """
 
     tau: np.ndarray
@@ -163,83 +204,105 @@ class EngineResult:
     transitioning: int
     dropped: int
     subsets_evaluated: int
+    approximated: int = 0
 
 
-def _hierarchy(
-    mass: MassMatrix,
-    levels: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]],
-    filters: Sequence[SingularFilter | None],
-    rank_rtol: float,
-    paper_literal: bool,
-    max_fading: int = DEFAULT_MAX_TRANSITIONING,
-) -> tuple[np.ndarray, list[tuple[int, int, tuple[tuple[float, float], ...]]]]:
-    """τ*(S) by (12′): ``levels`` holds (J, f̂) pairs already filtered to S.
+class TransitionPlan:
+    """Which transitioning blocks are combined exactly, remembered from tick to tick.
 
-    A level with a SingularFilter inverts ``M A⁻¹ Mᵀ = U Σ Uᵀ`` direction by direction, each
-    direction a sub-task of activation h(σ_i) (spec §6): directions at h = 1 are kept, at h = 0
-    dropped, and the levels below are the expectation over the fading ones (the closed form of
-    spec §3, applied to the directions). Returns τ and, per level, (dim, rank, ((σ, h), ...)) along
-    the branch with every fading direction on.
+    A block entering transition (0 < h < 1) is made exact if the exact part then stays within
+    ``max_subsets`` leaves, ``2^(e+1) (s+1) ≤ max_subsets`` with e exact and s surplus blocks;
+    otherwise it joins the surplus (ordered coupling, one leaf more per block). It keeps that role
+    until it leaves transition, so the torque stays continuous: roles change only at h = 0 or 1,
+    where every coupling gives the same torque. The controller holds one plan; blocks are named.
     """
-    n, A_inv = mass.n, mass.inverse
-    diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
 
-    def descend(k: int, tau: np.ndarray, N: np.ndarray, record: bool) -> np.ndarray:
-        if k == len(levels):
-            return tau
-        level = levels[k]
-        if not level:
-            if record:
-                diagnostics.append((0, 0, ()))
-            return descend(k + 1, tau, N, record)
-        J = np.vstack([jacobian for jacobian, _ in level])
-        f = np.concatenate([command for _, command in level])
-        M = J @ N
-        A_inv_Mt = A_inv @ M.T
-        scale = float(np.einsum("ij,ji->", J, A_inv @ J.T))  # tr(J A⁻¹ Jᵀ) > 0 unless J = 0
-        demand = f if paper_literal else f - J @ (A_inv @ tau)
-        sigma, U = np.linalg.eigh(M @ A_inv_Mt)
-        kept = sigma > rank_rtol * scale
-        sigma, U = sigma[kept], U[:, kept]
-        h = np.ones(len(sigma)) if filters[k] is None else filters[k].activation(sigma)
-        # Fading directions with equal σ (to round-off) are one sub-task: the projector onto their
-        # eigenspace does not depend on the basis eigh picks inside it.
-        groups: list[list[int]] = []
-        for i in np.flatnonzero((h > 0.0) & (h < 1.0)):
-            if groups and sigma[i] - sigma[groups[-1][-1]] <= 1e-6 * filters[k].sigma_high:
-                groups[-1].append(int(i))
-            else:
-                groups.append([int(i)])
-        if len(groups) > max_fading:
-            raise TooManyTransitionsError(
-                f"level {k}: {len(groups)} near-singular directions fade at once, more than "
-                f"max_transitioning = {max_fading}; raise it or widen the filter's band"
-            )
-        if record:
-            directions = (
-                () if filters[k] is None else tuple(zip(sigma.tolist(), h.tolist(), strict=True))
-            )
-            diagnostics.append((J.shape[0], int(np.count_nonzero(h > 0.0)), directions))
-        total = np.zeros(n)
-        for mask in itertools.product((False, True), repeat=len(groups)):
-            weight = 1.0
-            on = h == 1.0
-            for group, group_on in zip(groups, mask, strict=True):
-                h_group = float(np.mean(h[group]))
-                weight *= h_group if group_on else 1.0 - h_group
-                on[group] = group_on
-            Lam = (U[:, on] / sigma[on]) @ U[:, on].T
-            below = descend(
-                k + 1,
-                tau + M.T @ (Lam @ demand),
-                N - A_inv_Mt @ Lam @ M,
-                record and all(mask),
-            )
-            total = total + weight * below
-        return total
+    def __init__(self, max_subsets: int = DEFAULT_MAX_SUBSETS) -> None:
+        self.max_subsets = _check_budget(max_subsets)
+        self._exact: dict[str, None] = {}
+        self._surplus: dict[str, None] = {}
 
-    tau = descend(0, np.zeros(n), np.eye(n), True)
-    return tau, diagnostics
+    @property
+    def exact(self) -> frozenset[str]:
+        """Names of the blocks currently combined exactly."""
+        return frozenset(self._exact)
+
+    @property
+    def surplus(self) -> frozenset[str]:
+        """Names of the blocks currently in the ordered coupling."""
+        return frozenset(self._surplus)
+
+    def update(self, moving: Sequence[str]) -> frozenset[str]:
+        """Forget blocks no longer in transition, place new ones (in the order given, the stack's);
+        returns the exact set for this tick."""
+        if len(self._exact) + len(self._surplus) != len(moving) or not all(
+            name in self._exact or name in self._surplus for name in moving
+        ):
+            current = set(moving)
+            for role in (self._exact, self._surplus):
+                for name in [name for name in role if name not in current]:
+                    del role[name]
+            for name in moving:
+                if name in self._exact or name in self._surplus:
+                    continue
+                e, s = len(self._exact), len(self._surplus)
+                if 2 ** (e + 1) * (s + 1) <= self.max_subsets:
+                    self._exact[name] = None
+                else:
+                    self._surplus[name] = None
+        return frozenset(self._exact)
+
+    def reset(self) -> None:
+        """Forget every role (a new run)."""
+        self._exact.clear()
+        self._surplus.clear()
+
+
+def solve(
+    mass_matrix: np.ndarray | MassMatrix,
+    levels: Sequence[Sequence[Block]],
+    *,
+    method: Method = "exact",
+    rank_rtol: float = DEFAULT_RANK_RTOL,
+    max_subsets: int = DEFAULT_MAX_SUBSETS,
+    exact: Collection[str] | None = None,
+    paper_literal: bool = False,
+    check: bool = True,
+) -> EngineResult:
+    """Joint torque of IDVA over ``levels`` (index 0 highest), see the module docstring.
+
+    Args:
+        mass_matrix: A, shape (n, n), symmetric positive definite, or a
+            :class:`~taskstack.linalg.MassMatrix` already factored this tick.
+        levels: sequence of levels, each a sequence of :class:`Block` of equal priority (a
+            :class:`FilteredLevel` for a level with a SingularFilter).
+        method: ``"exact"`` (closed form over the subsets of transitioning blocks, within
+            ``max_subsets``) or ``"ordered"`` (every transitioning block in the ordered coupling:
+            m + 1 solves, an approximation; spec §3).
+        rank_rtol: relative eigenvalue threshold of the truncated pseudo-inverse.
+        max_subsets: bound on the leaves of the exact part (see the module docstring).
+        exact: names of the transitioning blocks to combine exactly (a
+            :meth:`TransitionPlan.update` result); None: the first ones in stack order, as many as
+            the bound allows.
+        paper_literal: the paper's printed eq. (12) and recursion (16), for comparison only
+            (computed by the reference engine, every block exact).
+        check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
+            blocks it built from values it already checked.
+
+    Raises:
+        ShapeError, NonFiniteError, ActivationError, MassMatrixError: invalid input.
+    """
+    mass = mass_matrix if isinstance(mass_matrix, MassMatrix) else MassMatrix(mass_matrix)
+    if check:
+        check_options(method, rank_rtol, max_subsets)
+        levels = _check_levels(levels, mass.n)
+    if paper_literal:
+        from taskstack import engine_reference
+
+        return engine_reference.solve(
+            mass, levels, method=method, rank_rtol=rank_rtol, paper_literal=True
+        )
+    return _Solver(mass, levels, method, rank_rtol, max_subsets, exact).run()
 
 
 def hierarchy(
@@ -253,166 +316,459 @@ def hierarchy(
 
     Same inputs and result as :func:`solve`; blocks with h = 0 are still left out.
     """
-    return solve(
-        mass_matrix,
-        [
-            _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
-            for level in _check_levels(levels, keep_filters=True)
-        ],
-        rank_rtol=rank_rtol,
-        paper_literal=paper_literal,
-    )
-
-
-def solve(
-    mass_matrix: np.ndarray | MassMatrix,
-    levels: Sequence[Sequence[Block]],
-    *,
-    method: Method = "exact",
-    rank_rtol: float = DEFAULT_RANK_RTOL,
-    max_transitioning: int = DEFAULT_MAX_TRANSITIONING,
-    paper_literal: bool = False,
-) -> EngineResult:
-    """Joint torque of exact IDVA over ``levels`` (index 0 highest), see the module docstring.
-
-    Args:
-        mass_matrix: A, shape (n, n), symmetric positive definite, or a
-            :class:`~taskstack.linalg.MassMatrix` already factored this tick.
-        levels: sequence of levels, each a sequence of :class:`Block` of equal priority.
-        method: ``"exact"`` (closed form over the 2^m subsets of transitioning blocks) or
-            ``"ordered"`` (m + 1 solves, an approximation; spec §3).
-        rank_rtol: relative eigenvalue threshold of the truncated pseudo-inverse.
-        max_transitioning: largest m accepted by ``"exact"``; beyond it TooManyTransitionsError.
-        paper_literal: use the paper's printed eq. (12) (no coupling term) and its recursion (16),
-            for comparison only.
-
-    Raises:
-        ShapeError, NonFiniteError, ActivationError, MassMatrixError: invalid input.
-        TooManyTransitionsError: more than ``max_transitioning`` blocks in transition.
-    """
-    mass = mass_matrix if isinstance(mass_matrix, MassMatrix) else MassMatrix(mass_matrix)
-    checked = _check_levels(levels, mass.n)
-    filters = [level.singular if isinstance(level, FilteredLevel) else None for level in levels]
-    levels = checked
-    _check_options(method, rank_rtol, max_transitioning)
-
-    # Classify: h = 0 dropped, h = 1 fixed (F), 0 < h < 1 transitioning (M), keyed (level, index).
-    # The paper's recursion has no such shortcut: there an h = 0 task is branched like any other.
-    lowest = -1.0 if paper_literal else 0.0
-    moving = [
-        (k, i)
-        for k, level in enumerate(levels)
-        for i, b in enumerate(level)
-        if lowest < b.activation < 1
+    on = [
+        _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
+        for level in _check_levels(levels)
     ]
-    dropped = 0 if paper_literal else sum(b.activation == 0.0 for level in levels for b in level)
-    m = len(moving)
+    return solve(mass_matrix, on, rank_rtol=rank_rtol, paper_literal=paper_literal)
 
-    def subset_levels(on: set[tuple[int, int]], commands: dict | None = None) -> list[list]:
-        """(J, f̂) per level for F ∪ ``on``; ``commands`` overrides f̂ by key (the recursion)."""
-        return [
-            [
-                (b.jacobian, (commands or {}).get((k, i), b.command))
-                for i, b in enumerate(level)
-                if b.activation == 1.0 or (k, i) in on
-            ]
-            for k, level in enumerate(levels)
-        ]
 
-    solved: dict[frozenset, tuple[np.ndarray, list[tuple[int, int]]]] = {}
+# --------------------------------------------------------------------------------------------------
+# The solver
+# --------------------------------------------------------------------------------------------------
 
-    def tau_star(on: set[tuple[int, int]]) -> tuple[np.ndarray, list[tuple[int, int]]]:
-        """τ*(F ∪ on) and its (dim, rank) per level; each subset solved once per call of solve."""
-        key = frozenset(on)
-        if key not in solved:
-            solved[key] = _hierarchy(
-                mass, subset_levels(on), filters, rank_rtol, paper_literal, max_transitioning
+
+@dataclass
+class _Rows:
+    """One level's active rows, whitened: J̃ = J L⁻ᵀ (m, n) and f̂ (m,), with who switches which."""
+
+    J: np.ndarray
+    f: np.ndarray
+    norms2: np.ndarray  # ‖row of J̃‖² (m,)
+    singular: SingularFilter | None
+    exact: list[tuple[slice, float]]  # exact transitioning blocks: rows, h
+    surplus: list[tuple[slice, int]]  # surplus blocks: rows, index in the shared draw
+
+
+class _Batch:
+    """Partial solutions of the branches so far: u (B, n), P (B, n, n) or None (= I for all),
+    weights (B,), free degrees of freedom (B,), surplus blocks on (B, s), the all-on branch."""
+
+    def __init__(self, n: int, weights: np.ndarray, surplus_on: np.ndarray) -> None:
+        size = len(weights)
+        self.u = np.zeros((size, n))
+        self.P: np.ndarray | None = None
+        self.w = weights
+        self.free = np.full(size, n)
+        self.surplus_on = surplus_on
+        self.all_on = size - 1
+
+    @property
+    def size(self) -> int:
+        return len(self.w)
+
+    def expand(self, factor: int, weights: np.ndarray) -> None:
+        """Each branch into ``factor`` children (child j of b at b·factor + j) of weight w_b·w_j."""
+        self.u = np.repeat(self.u, factor, axis=0)
+        if self.P is not None:
+            self.P = np.repeat(self.P, factor, axis=0)
+        self.w = (self.w[:, None] * weights[None, :]).ravel()
+        self.free = np.repeat(self.free, factor)
+        self.surplus_on = np.repeat(self.surplus_on, factor, axis=0)
+        self.all_on = self.all_on * factor + factor - 1
+
+
+_MASKS: dict[int, np.ndarray] = {}
+
+
+def _subset_masks(count: int) -> np.ndarray:
+    """Every on/off pattern of ``count`` items (2^count, count), the all-on pattern last."""
+    if count not in _MASKS:
+        _MASKS[count] = np.array(list(itertools.product((False, True), repeat=count)), dtype=bool)
+    return _MASKS[count]
+
+
+def _subset_weights(h: np.ndarray) -> np.ndarray:
+    """Π h_i (on) · Π (1 − h_j) (off) of every pattern of :func:`_subset_masks` (2^len(h),)."""
+    masks = _subset_masks(len(h))
+    return np.prod(np.where(masks, h, 1.0 - h), axis=1)
+
+
+def _ordered_atoms(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ordered coupling of items with activations h (s,): one shared uniform U, item i on iff
+    U < h_i. Returns the on-patterns (k, s) and their weights (k,), zero-weight atoms dropped but
+    the all-on pattern kept (last)."""
+    s = len(h)
+    order = np.argsort(-h, kind="stable")
+    h_sorted = np.concatenate(([1.0], h[order], [0.0]))
+    weights = h_sorted[:-1] - h_sorted[1:]  # atom k: the first k of the order on
+    patterns = np.zeros((s + 1, s), dtype=bool)
+    for k in range(1, s + 1):
+        patterns[k, order[:k]] = True
+    keep = weights > 0.0
+    keep[-1] = True
+    return patterns[keep], weights[keep]
+
+
+class _Solver:
+    def __init__(
+        self,
+        mass: MassMatrix,
+        levels: Sequence[Sequence[Block]],
+        method: Method,
+        rank_rtol: float,
+        max_subsets: int,
+        exact: Collection[str] | None,
+    ) -> None:
+        self.mass = mass
+        self.rank_rtol = rank_rtol
+        self.max_subsets = max_subsets
+        self.levels = levels
+        self.approximated = 0
+        self.transitioning = 0
+        self.dropped = 0
+        self._classify(method, exact)
+
+    def _classify(self, method: Method, exact: Collection[str] | None) -> None:
+        """Whiten the active rows of every level; split transitioning blocks into exact and
+        surplus."""
+        whiten = self.mass.whitening  # L⁻¹
+        moving: list[tuple[int, int, Block]] = []
+        for k, level in enumerate(self.levels):
+            for i, block in enumerate(level):
+                if 0.0 < block.activation < 1.0:
+                    moving.append((k, i, block))
+                elif block.activation == 0.0:
+                    self.dropped += 1
+        self.transitioning = len(moving)
+        roles: dict[tuple[int, int], bool] = {}  # True: exact
+        if method == "ordered":
+            roles = {(k, i): False for k, i, _ in moving}
+        elif exact is None:
+            e = s = 0
+            for k, i, _ in moving:
+                roles[(k, i)] = 2 ** (e + 1) * (s + 1) <= self.max_subsets
+                e, s = (e + 1, s) if roles[(k, i)] else (e, s + 1)
+        else:
+            for k, i, block in moving:
+                roles[(k, i)] = block.name in exact
+        surplus_h: list[float] = []
+        self.rows: list[_Rows | None] = []
+        for k, level in enumerate(self.levels):
+            active = [(i, b) for i, b in enumerate(level) if b.activation > 0.0]
+            if not active:
+                self.rows.append(None)
+                continue
+            J = (
+                active[0][1].jacobian
+                if len(active) == 1
+                else np.vstack([b.jacobian for _, b in active])
             )
-        return solved[key]
+            f = (
+                active[0][1].command
+                if len(active) == 1
+                else np.concatenate([b.command for _, b in active])
+            )
+            Jw = J @ whiten.T
+            rows = _Rows(
+                Jw, f, np.einsum("ij,ij->i", Jw, Jw), getattr(level, "singular", None), [], []
+            )
+            start = 0
+            for i, block in active:
+                span = slice(start, start + block.dim)
+                start = span.stop
+                if (k, i) in roles:
+                    if roles[(k, i)]:
+                        rows.exact.append((span, block.activation))
+                    else:
+                        rows.surplus.append((span, len(surplus_h)))
+                        surplus_h.append(block.activation)
+            self.rows.append(rows)
+        self.surplus_h = np.array(surplus_h)
+        self.approximated = len(surplus_h) if len(surplus_h) > 1 else 0
 
-    if m > max_transitioning and method == "exact":
-        raise TooManyTransitionsError(
-            f"{m} blocks are in transition at once; exact IDVA enumerates 2^m = {2**m} "
-            f"subsets and max_transitioning is {max_transitioning}. Raise max_transitioning, "
-            "use method='ordered' (m + 1 solves, approximate), or stagger the transitions."
+    def run(self) -> EngineResult:
+        n = self.mass.n
+        if len(self.surplus_h):
+            patterns, weights = _ordered_atoms(self.surplus_h)
+        else:
+            patterns, weights = np.zeros((1, 0), dtype=bool), np.ones(1)
+        batch = _Batch(n, weights, patterns)
+        exact_below = np.cumsum([len(r.exact) if r else 0 for r in self.rows][::-1])[::-1]
+        diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
+        for k, rows in enumerate(self.rows):
+            if rows is None:
+                diagnostics.append((0, 0, ()))
+                continue
+            if not batch.free.any():  # no degree of freedom left in any branch: nothing to solve
+                diagnostics.append((rows.J.shape[0], 0, ()))
+                continue
+            if rows.exact:
+                h = np.array([hk for _, hk in rows.exact])
+                batch.expand(2 ** len(h), _subset_weights(h))
+            later = int(exact_below[k + 1]) if k + 1 < len(exact_below) else 0
+            diagnostics.append(self._level(rows, batch, later))
+        u = batch.w @ batch.u
+        tau = self.mass.factor @ u
+        if not np.all(np.isfinite(tau)):
+            raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
+        u_all = batch.u[batch.all_on]
+        levels = []
+        for rows, (dim, rank, directions) in zip(self.rows, diagnostics, strict=True):
+            residual = 0.0 if rows is None else float(np.linalg.norm(rows.f - rows.J @ u_all))
+            levels.append(LevelDiagnostics(dim, rank, residual, directions))
+        return EngineResult(
+            tau=tau,
+            levels=tuple(levels),
+            transitioning=self.transitioning,
+            dropped=self.dropped,
+            subsets_evaluated=batch.size,
+            approximated=self.approximated,
         )
-    if paper_literal:
-        if method != "exact":
-            raise ValueRangeError(
-                "paper_literal=True evaluates the paper's recursion; use method='exact'"
-            )
-        tau, solves = _recursion(mass, levels, filters, moving, subset_levels, rank_rtol)
-    elif method == "exact":
-        tau = np.zeros(mass.n)
-        for mask in itertools.product((False, True), repeat=m):
-            weight = math.prod(
-                levels[k][i].activation if on else 1.0 - levels[k][i].activation
-                for (k, i), on in zip(moving, mask, strict=True)
-            )
-            tau = (
-                tau
-                + weight * tau_star({key for key, on in zip(moving, mask, strict=True) if on})[0]
-            )
-        solves = 2**m
-    else:  # ordered: τ ≈ Σ_k (h_(k) − h_(k+1)) τ*(F ∪ first k), h sorted descending
-        order = sorted(moving, key=lambda key: -levels[key[0]][key[1]].activation)
-        h_sorted = [1.0] + [levels[k][i].activation for k, i in order] + [0.0]
-        tau = np.zeros(mass.n)
-        for count in range(m + 1):
-            tau = tau + (h_sorted[count] - h_sorted[count + 1]) * tau_star(set(order[:count]))[0]
-        solves = m + 1
 
-    if not np.all(np.isfinite(tau)):
-        raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
-
-    # Diagnostics from the all-on hierarchy τ*(F ∪ M) (already solved by "exact" and "ordered").
-    tau_all, ranks = tau_star({(k, i) for k, i in moving if levels[k][i].activation > 0.0})
-    diagnostics = []
-    for level, (dim, rank, directions) in zip(levels, ranks, strict=True):
-        active = [b for b in level if b.activation > 0.0]
-        residual = 0.0
-        if active:
-            J = np.vstack([b.jacobian for b in active])
-            f = np.concatenate([b.command for b in active])
-            residual = float(np.linalg.norm(f - J @ (mass.inverse @ tau_all)))
-        diagnostics.append(LevelDiagnostics(dim, rank, residual, directions))
-
-    return EngineResult(
-        tau=tau,
-        levels=tuple(diagnostics),
-        transitioning=m,
-        dropped=dropped,
-        subsets_evaluated=solves,
-    )
-
-
-def _recursion(
-    mass: MassMatrix,
-    levels: list[list[Block]],
-    filters: list[SingularFilter | None],
-    moving: list[tuple[int, int]],
-    subset_levels: Callable[..., list],
-    rank_rtol: float,
-) -> tuple[np.ndarray, int]:
-    """The paper's recursion (16), memoised over subsets of M, with the printed hierarchy (12)."""
-    memo: dict[frozenset, np.ndarray] = {}
-
-    def tau_of(on: frozenset) -> np.ndarray:
-        if on not in memo:
-            commands = {}
-            for k, i in on:
-                block = levels[k][i]
-                others = mass.inverse @ tau_of(on - {(k, i)})
-                commands[(k, i)] = block.activation * block.command + (1.0 - block.activation) * (
-                    block.jacobian @ others
+    # -- one level ------------------------------------------------------------------------------
+    def _level(
+        self, rows: _Rows, batch: _Batch, exact_later: int
+    ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
+        """Solve one level in every branch; returns the all-on branch's (dim, rank, directions)."""
+        J, m, n = rows.J, rows.J.shape[0], self.mass.n
+        size = batch.size
+        mask = self._row_mask(rows, batch)  # (B, m) float or None (every row on)
+        if size == 1 and mask is None and rows.singular is None:
+            return self._single(rows, batch)
+        M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
+        d = rows.f - batch.u @ J.T  # (B, m)
+        if mask is not None:
+            M = M * mask[:, :, None]
+            d = d * mask
+            scale = mask @ rows.norms2
+            m_on = mask.sum(axis=1).astype(int)
+        else:
+            scale = np.full(size, rows.norms2.sum())
+            m_on = np.full(size, m)
+        threshold = self.rank_rtol * scale
+        Mt = M.transpose(0, 2, 1)
+        if rows.singular is not None:
+            return self._filtered(rows.singular, batch, M, d, threshold, m_on, exact_later)
+        du = np.empty((size, n))
+        dP = np.empty((size, n, n))
+        rank = np.empty(size, dtype=int)
+        todo = np.ones(size, dtype=bool)
+        c = np.where(scale > 0.0, scale, 1.0)  # regulariser of off rows: decoupled, > threshold
+        # Rows independent in the free space: invert the Gram matrix G = M Mᵀ (+ c on off rows).
+        wide = m_on <= batch.free
+        if np.any(wide):
+            idx = np.flatnonzero(wide)
+            G = M[idx] @ Mt[idx]
+            if mask is not None:
+                G = G + (c[idx, None] * (1.0 - mask[idx]))[:, :, None] * np.eye(m)
+            ok, G_inv = _certified_inverse(G, threshold[idx])
+            if np.any(ok):
+                good = idx[ok]
+                K = Mt[good] @ G_inv[ok]  # (b, n, m)
+                du[good] = np.einsum("bnm,bm->bn", K, d[good])
+                dP[good] = K @ M[good]
+                rank[good] = m_on[good]
+                todo[good] = False
+        # Rows that take every free degree of freedom: the regularised normal matrix.
+        tall = todo & (m_on > batch.free)
+        if np.any(tall):
+            idx = np.flatnonzero(tall)
+            H = Mt[idx] @ M[idx]
+            I_minus_P = np.zeros((1, n, n)) if batch.P is None else np.eye(n) - batch.P[idx]
+            H = H + c[idx][:, None, None] * I_minus_P
+            ok, H_inv = _certified_inverse(H, threshold[idx])
+            if np.any(ok):
+                good = idx[ok]
+                du[good] = np.einsum(
+                    "bij,bj->bi", H_inv[ok], np.einsum("bnm,bm->bn", Mt[good], d[good])
                 )
-            memo[on] = _hierarchy(mass, subset_levels(on, commands), filters, rank_rtol, True)[0]
-        return memo[on]
+                dP[good] = np.eye(n) if batch.P is None else batch.P[good]
+                rank[good] = batch.free[good]
+                todo[good] = False
+        # Everything else: the truncated eigendecomposition of the reference.
+        for b in np.flatnonzero(todo):
+            G = M[b] @ Mt[b]
+            sigma, U = np.linalg.eigh(G)
+            kept = sigma > threshold[b]
+            Lam = (U[:, kept] / sigma[kept]) @ U[:, kept].T
+            K = Mt[b] @ Lam
+            du[b] = K @ d[b]
+            dP[b] = K @ M[b]
+            rank[b] = int(np.count_nonzero(kept))
+        batch.u = batch.u + du
+        batch.P = (np.eye(n) - dP) if batch.P is None else batch.P - dP
+        batch.free = batch.free - rank
+        a = batch.all_on
+        return int(m_on[a]), int(rank[a]), ()
 
-    return tau_of(frozenset(moving)), len(memo) or 1
+    def _single(
+        self, rows: _Rows, batch: _Batch
+    ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
+        """:meth:`_level` for one branch with every row on (no transition here or above): the
+        same three forms on 2-D arrays, the inverses by a Cholesky factor ``G = R Rᵀ``
+        (``G⁻¹ = R⁻ᵀ R⁻¹``; certificate ``λ_min(G) ≥ 1/‖R⁻¹‖_F²``)."""
+        J, n = rows.J, self.mass.n
+        m, free = J.shape[0], int(batch.free[0])
+        P = None if batch.P is None else batch.P[0]
+        M = J if P is None else J @ P
+        d = rows.f - J @ batch.u[0]
+        scale = float(rows.norms2.sum())
+        threshold = self.rank_rtol * scale
+        du = dP = None
+        rank = 0
+        if m <= free:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d, ΔP = Mᵀ G⁻¹ M
+            R_inv = _certified_factor_inverse(M @ M.T, threshold)
+            if R_inv is not None:
+                W = R_inv @ M
+                du, dP, rank = W.T @ (R_inv @ d), W.T @ W, m
+        else:  # the level takes every free degree of freedom: H = Mᵀ M + c (I − P), P ← 0
+            H = M.T @ M
+            if P is not None:
+                H = H + scale * (_eye(n) - P)
+            R_inv = _certified_factor_inverse(H, threshold)
+            if R_inv is not None:
+                du, rank = R_inv.T @ (R_inv @ (M.T @ d)), free
+                dP = _eye(n) if P is None else P
+        if du is None:  # rank not certain: the reference's truncated eigendecomposition
+            sigma, U = np.linalg.eigh(M @ M.T)
+            kept = sigma > threshold
+            K = M.T @ ((U[:, kept] / sigma[kept]) @ U[:, kept].T)
+            du, dP, rank = K @ d, K @ M, int(np.count_nonzero(kept))
+        batch.u = batch.u + du
+        batch.P = (_eye(n) - dP)[None] if P is None else (P - dP)[None]
+        batch.free = batch.free - rank
+        return m, rank, ()
+
+    def _row_mask(self, rows: _Rows, batch: _Batch) -> np.ndarray | None:
+        """Which rows are on in each branch (B, m), or None when every row is on everywhere."""
+        if not rows.exact and not rows.surplus:
+            return None
+        size, m = batch.size, rows.J.shape[0]
+        mask = np.ones((size, m))
+        if rows.exact:
+            patterns = _subset_masks(len(rows.exact))
+            tiled = np.tile(patterns, (size // len(patterns), 1))
+            for j, (span, _) in enumerate(rows.exact):
+                mask[:, span] = tiled[:, j : j + 1]
+        for span, index in rows.surplus:
+            mask[:, span] = batch.surplus_on[:, index : index + 1]
+        return mask
+
+    def _filtered(
+        self,
+        singular: SingularFilter,
+        batch: _Batch,
+        M: np.ndarray,
+        d: np.ndarray,
+        threshold: np.ndarray,
+        m_on: np.ndarray,
+        exact_later: int,
+    ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
+        """A level with a SingularFilter: every direction of M A⁻¹ Mᵀ a sub-task of activation h(σ);
+        each branch splits over its fading directions (ragged: branches differ in their count)."""
+        n = self.mass.n
+        G = M @ M.transpose(0, 2, 1)
+        sigmas, Us = np.linalg.eigh(G)
+        capacity_total = self.max_subsets / (batch.size * 2**exact_later)
+        children: list[tuple[int, float, np.ndarray, np.ndarray, int]] = []
+        result: tuple[int, int, tuple[tuple[float, float], ...]] = (0, 0, ())
+        all_on_child = 0
+        for b in range(batch.size):
+            sigma, U = sigmas[b], Us[b]
+            kept = sigma > threshold[b]
+            sigma, U = sigma[kept], U[:, kept]
+            h = singular.activation(sigma)
+            groups: list[list[int]] = []
+            for i in np.flatnonzero((h > 0.0) & (h < 1.0)):
+                if groups and sigma[i] - sigma[groups[-1][-1]] <= (
+                    SIGMA_GROUPING_RTOL * singular.sigma_high
+                ):
+                    groups[-1].append(int(i))
+                else:
+                    groups.append([int(i)])
+            h_groups = np.array([float(np.mean(h[g])) for g in groups])
+            room = max(0, math.floor(math.log2(max(capacity_total, 1.0))))
+            independent = min(len(groups), room)
+            patterns = _subset_masks(independent)
+            weights = _subset_weights(h_groups[:independent])
+            if independent < len(groups):  # surplus directions: the ordered coupling
+                self.approximated += len(groups) - independent
+                tail, tail_w = _ordered_atoms(h_groups[independent:])
+                patterns = np.hstack(
+                    [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]
+                )
+                weights = np.outer(weights, tail_w).ravel()
+            Mt = M[b].T
+            for pattern, weight in zip(patterns, weights, strict=True):
+                on = h == 1.0
+                for group, group_on in zip(groups, pattern, strict=True):
+                    on[group] = group_on
+                Lam = (U[:, on] / sigma[on]) @ U[:, on].T
+                K = Mt @ Lam
+                children.append((b, float(weight), K @ d[b], K @ M[b], int(np.count_nonzero(on))))
+            if b == batch.all_on:
+                all_on_child = len(children) - 1
+                directions = tuple(zip(sigma.tolist(), h.tolist(), strict=True))
+                result = (int(m_on[b]), int(np.count_nonzero(h > 0.0)), directions)
+        parents = np.array([c[0] for c in children])
+        P = np.broadcast_to(np.eye(n), (batch.size, n, n)) if batch.P is None else batch.P
+        batch.u = batch.u[parents] + np.array([c[2] for c in children])
+        batch.P = P[parents] - np.array([c[3] for c in children])
+        batch.w = batch.w[parents] * np.array([c[1] for c in children])
+        batch.free = batch.free[parents] - np.array([c[4] for c in children])
+        batch.surplus_on = batch.surplus_on[parents]
+        batch.all_on = all_on_child
+        return result
 
 
-def _check_options(method: object, rank_rtol: object, max_transitioning: object) -> None:
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    """I (n, n), read-only, made once per size."""
+    if n not in _EYES:
+        eye = np.eye(n)
+        eye.setflags(write=False)
+        _EYES[n] = eye
+    return _EYES[n]
+
+
+def _certified_factor_inverse(G: np.ndarray, threshold: float) -> np.ndarray | None:
+    """R⁻¹ for the Cholesky factor R of G (``G⁻¹ = R⁻ᵀ R⁻¹``) when every eigenvalue of G is
+    certainly above ``threshold`` (``λ_min(G) = 1/‖R⁻¹‖₂² ≥ 1/‖R⁻¹‖_F²``), else None."""
+    _, R_inv = cholesky_and_inverse(G)
+    if R_inv is None:
+        return None
+    flat = R_inv.ravel()
+    norm2 = float(flat @ flat)
+    return R_inv if norm2 * threshold < 1.0 and math.isfinite(norm2) else None
+
+
+def _certified_inverse(G: np.ndarray, threshold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverses of the SPD matrices G (b, k, k) and, per matrix, whether every eigenvalue is
+    certainly above ``threshold`` (λ_min ≥ 1/‖G⁻¹‖_F). A matrix that is not invertible fails."""
+    try:
+        G_inv = np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        ok = np.zeros(len(G), dtype=bool)
+        G_inv = np.zeros_like(G)
+        for b in range(len(G)):
+            try:
+                G_inv[b] = np.linalg.inv(G[b])
+                ok[b] = True
+            except np.linalg.LinAlgError:
+                pass
+        norms = np.sqrt(np.einsum("bij,bij->b", G_inv, G_inv))
+        return ok & np.isfinite(norms) & (norms * threshold < 1.0), G_inv
+    norms = np.sqrt(np.einsum("bij,bij->b", G_inv, G_inv))
+    return np.isfinite(norms) & (norms * threshold < 1.0), G_inv
+
+
+# --------------------------------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_budget(max_subsets: object) -> int:
+    if isinstance(max_subsets, bool) or not isinstance(max_subsets, (int, np.integer)):
+        raise ValueRangeError(f"max_subsets must be an int >= 1, got {max_subsets!r}")
+    if max_subsets < 1:
+        raise ValueRangeError(f"max_subsets must be >= 1, got {max_subsets}")
+    return int(max_subsets)
+
+
+def check_options(method: object, rank_rtol: object, max_subsets: object) -> None:
     if method not in ("exact", "ordered"):
         raise ValueRangeError(f"method must be 'exact' or 'ordered', got {method!r}")
     if not isinstance(rank_rtol, (int, float)) or not 0.0 <= rank_rtol < 1e-3:
@@ -420,10 +776,7 @@ def _check_options(method: object, rank_rtol: object, max_transitioning: object)
             f"rank_rtol must be a number in [0, 1e-3) (a numerical-rank threshold relative to "
             f"tr(J A⁻¹ Jᵀ); default {DEFAULT_RANK_RTOL}), got {rank_rtol!r}"
         )
-    if isinstance(max_transitioning, bool) or not isinstance(max_transitioning, int):
-        raise ValueRangeError(f"max_transitioning must be an int >= 0, got {max_transitioning!r}")
-    if max_transitioning < 0:
-        raise ValueRangeError(f"max_transitioning must be >= 0, got {max_transitioning}")
+    _check_budget(max_subsets)
 
 
 def _same_kind(level: object, blocks: list[Block]) -> Sequence[Block]:
@@ -435,14 +788,11 @@ def _fully_on(block: Block) -> Block:
     return Block(block.jacobian, block.command, 1.0, block.name)
 
 
-def _check_levels(
-    levels: object, n: int | None = None, keep_filters: bool = False
-) -> list[Sequence[Block]]:
-    """Levels as lists of Blocks (FilteredLevels kept with ``keep_filters``), Jacobians with n
-    columns."""
+def _check_levels(levels: object, n: int | None = None) -> list[Sequence[Block]]:
+    """Levels as lists of Blocks (FilteredLevels kept), Jacobians with n columns."""
     if isinstance(levels, Block) or not isinstance(levels, Sequence):
         raise ShapeError("levels must be a sequence of levels, each a sequence of Block")
-    checked: list[list[Block]] = []
+    checked: list[Sequence[Block]] = []
     for k, level in enumerate(levels):
         if isinstance(level, Block) or not isinstance(level, Sequence):
             raise ShapeError(f"level {k} must be a sequence of Block, got {type(level).__name__}")
@@ -454,5 +804,5 @@ def _check_levels(
                     f"level {k} block {i} ({block.name or 'unnamed'}): Jacobian must have shape "
                     f"({block.dim}, {n}) to match A ({n}×{n}), got {block.jacobian.shape}"
                 )
-        checked.append(level if keep_filters and isinstance(level, FilteredLevel) else list(level))
+        checked.append(level if isinstance(level, FilteredLevel) else list(level))
     return checked

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 from taskstack._checks import as_array, as_positive
 from taskstack.errors import ShapeError
@@ -91,13 +91,13 @@ class RotationMinimumJerk:
     ) -> None:
         self.start = as_array("start", start, (3, 3))
         self.goal = as_array("goal", goal, (3, 3))
-        angle = Rotation.from_matrix(self.goal @ self.start.T).as_rotvec()
+        angle = pin.log3(self.goal @ self.start.T)
         self._angle = MinimumJerk(np.zeros(3), angle, duration, start_time)
 
     def sample(self, t: float) -> ReferenceSample:
         """Rotation, angular velocity and angular acceleration at ``t``."""
         angle = self._angle.sample(t)
-        rotation = Rotation.from_rotvec(angle.value).as_matrix() @ self.start
+        rotation = pin.exp3(angle.value) @ self.start
         return ReferenceSample(rotation, angle.velocity, angle.acceleration)
 
 

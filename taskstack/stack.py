@@ -197,26 +197,34 @@ class Stack:
             task.bind(model)
         self._model = model
 
-    def active(self, t: float) -> list[list[ActiveTask]]:
-        """Per level, the tasks with their ramp activation at time ``t``, s; tasks whose removal
-        has finished leave the stack here. Called once per tick by the Controller."""
+    def advance(self, t: float) -> None:
+        """Move the stack to the control tick at ``t``, s: ramps waiting for "the next tick" start
+        now, tasks whose removal has finished leave, tasks fully in lose their ramp. Called once per
+        tick by the Controller, before :meth:`active`."""
         if not math.isfinite(t):
             raise NonFiniteError(f"time must be finite, got {t}")
         self._now = t
-        out: list[list[ActiveTask]] = []
         for level in self._levels:
-            row = []
             for entry in list(level._entries):
-                h = entry.value(t)
-                if entry.removing and entry.ramp is not None and entry.ramp.finished(t):
-                    level._entries.remove(entry)
-                    self._frames = None
+                if entry.ramp is None:
                     continue
-                if entry.ramp is not None and not entry.removing and entry.ramp.finished(t):
-                    entry.ramp = None  # fully in
-                row.append(ActiveTask(entry.task, h))
-            out.append(row)
-        return out
+                entry.ramp.begin(t)
+                if entry.ramp.finished(t):
+                    if entry.removing:
+                        level._entries.remove(entry)
+                        self._frames = None
+                    else:
+                        entry.ramp = None  # fully in
+
+    def active(self, t: float) -> list[list[ActiveTask]]:
+        """Per level, the tasks with their ramp activation at time ``t``, s (a pure query; ramps
+        not yet started by :meth:`advance` hold their starting value)."""
+        if not math.isfinite(t):
+            raise NonFiniteError(f"time must be finite, got {t}")
+        return [
+            [ActiveTask(entry.task, entry.value(t)) for entry in level._entries]
+            for level in self._levels
+        ]
 
     # -- internals ------------------------------------------------------------------------------
     def _check_start(self, at: float | None) -> float | None:

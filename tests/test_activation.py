@@ -32,8 +32,11 @@ def test_cosine_step_values_slope_and_c1():
     assert np.abs(np.diff(slope)).max() < (math.pi**2 / 2) * (s[1] - s[0]) * 1.01
 
 
-def test_ramp_starts_at_first_evaluation_and_reaches_target():
+def test_ramp_starts_when_begun_and_reaches_target():
     ramp = Ramp(1.0, 0.5)
+    assert ramp.value(5.0) == 0.0 and ramp.start is None and not ramp.finished(5.0)  # a pure query
+    ramp.begin(2.0)
+    ramp.begin(3.0)  # no effect once started
     assert ramp.value(2.0) == 0.0 and ramp.start == 2.0
     assert ramp.value(2.25) == pytest.approx(0.5)
     assert ramp.value(2.5) == 1.0 and ramp.finished(2.5) and not ramp.finished(2.49)

@@ -67,18 +67,22 @@ def test_task_conformance(name, robot):
         jac_minus = _parts(task, dynamics, q - eps * dq, dq, frames)
         for part, ev in parts:
             m = ev.jacobian.shape[0]
-            assert ev.jacobian.shape == (m, n) and ev.compensated_command.shape == (m,), part
-            for array in (ev.jacobian, ev.drift, ev.command, ev.compensated_command):
+            assert ev.jacobian.shape == (m, n), part
+            for array in (ev.jacobian, ev.drift, ev.command):
                 assert np.all(np.isfinite(array)), part
             assert 0.0 <= ev.activation <= 1.0
             for field in ("jacobian", "drift", "command", "compensated_command", "error"):
                 np.testing.assert_array_equal(getattr(again[part], field), getattr(ev, field))
-            expected = (
-                ev.command
-                + ev.jacobian @ np.linalg.solve(state.mass_matrix, state.bias + state.gravity)
-                - ev.drift
-            )
-            np.testing.assert_allclose(ev.compensated_command, expected, atol=1e-9)
+            if ev.activation == 0.0:  # left out of the hierarchy: f̂ is never formed
+                assert ev.compensated_command is None, part
+            else:
+                expected = (
+                    ev.command
+                    + ev.jacobian @ np.linalg.solve(state.mass_matrix, state.bias + state.gravity)
+                    - ev.drift
+                )
+                assert ev.compensated_command.shape == (m,), part
+                np.testing.assert_allclose(ev.compensated_command, expected, atol=1e-9)
             assert ev.error is not None, f"{part}: conformance needs an error to check J"
             if isinstance(task, Task):
                 np.testing.assert_allclose(ev.error, 0.0, atol=1e-12)  # target held at first tick

@@ -1,4 +1,10 @@
-"""Tests of :mod:`taskstack.engine` against independent re-implementations of the spec's math.
+"""Tests of the engines — :mod:`taskstack.engine` (the fast one) and
+:mod:`taskstack.engine_reference` — against independent re-implementations of the spec's math.
+
+Every test runs on both engines (the autouse fixture ``engine`` sets the module's ``solve`` and
+``hierarchy``); the tests of one engine's own options name it. The fast engine's own features (the
+work bound, agreement with the reference through batches and filters) are in
+``tests/test_engine_fast.py``.
 
 Everything the engine computes is recomputed here from ``docs/idva-spec.md`` §2–§3 without touching
 the engine's private functions:
@@ -30,14 +36,14 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from taskstack import engine as fast_engine
+from taskstack import engine_reference
 from taskstack.engine import (
     Block,
     EngineResult,
     FilteredLevel,
     LevelDiagnostics,
     SingularFilter,
-    hierarchy,
-    solve,
 )
 from taskstack.errors import (
     ActivationError,
@@ -60,6 +66,30 @@ KINDS = ("feasible", "deficient", "overdetermined", "posture")
 SEEDS = range(6)
 
 Key = tuple[int, int]  # (level index, block index within the level)
+
+ENGINES = {"fast": fast_engine, "reference": engine_reference}
+solve = fast_engine.solve  # set per test by the fixture ``engine``
+hierarchy = fast_engine.hierarchy
+ENGINE = "fast"
+
+
+@pytest.fixture(autouse=True, params=sorted(ENGINES))
+def engine(request):
+    """Run the test on each engine."""
+    global solve, hierarchy, ENGINE
+    module = ENGINES[request.param]
+    solve, hierarchy, ENGINE = module.solve, module.hierarchy, request.param
+    yield request.param
+    solve, hierarchy, ENGINE = fast_engine.solve, fast_engine.hierarchy, "fast"
+
+
+def assert_solves(result: EngineResult, expected: int) -> None:
+    """The reference evaluates every subset; the fast engine stops where no degree of freedom is
+    left, so it evaluates at most as many (and at least one)."""
+    if ENGINE == "reference":
+        assert result.subsets_evaluated == expected
+    else:
+        assert 1 <= result.subsets_evaluated <= expected
 
 
 # --------------------------------------------------------------------------------------------------
@@ -571,7 +601,7 @@ def test_engine_equals_recursion(seed, kind):
     result = inst.engine()
     expected, subproblems = own_idva(inst)
     assert result.transitioning == n_moving
-    assert result.subsets_evaluated == 2**n_moving
+    assert_solves(result, 2**n_moving)
     assert result.dropped == seed % 2
     assert subproblems == 2 ** (n_moving + seed % 2)
     assert_close(result.tau, expected, inst.torque_scale())
@@ -798,7 +828,8 @@ def test_diagnostics_with_transitions(seed, kind):
     assert got == list(zip(cascade["dim"], cascade["rank"], strict=True))
     for diag, residual in zip(result.levels, cascade["residual"], strict=True):
         assert abs(diag.residual - residual) <= 1e-9 * f_scale
-    assert (result.transitioning, result.dropped, result.subsets_evaluated) == (3, 1, 8)
+    assert (result.transitioning, result.dropped) == (3, 1)
+    assert_solves(result, 8)
 
 
 @pytest.mark.parametrize(("seed", "kind"), instance_cases(seeds=range(5)))
@@ -849,13 +880,14 @@ def test_ordered_method(seed, kind):
     for n_moving in (0, 1):
         inst = make_instance(seed, kind, n_moving=n_moving, n_zero=1)
         ordered, exact = inst.engine(method="ordered"), inst.engine()
-        assert ordered.subsets_evaluated == n_moving + 1
+        assert_solves(ordered, n_moving + 1)
         assert_close(ordered.tau, exact.tau, scale_of(inst))
     # m = 2, 3: m + 1 solves, the spec's formula, not the exact torque in general.
     for n_moving in (2, 3):
         inst = make_instance(seed, kind, n_moving=n_moving)
         ordered, exact = inst.engine(method="ordered"), inst.engine()
-        assert ordered.subsets_evaluated == n_moving + 1 and exact.subsets_evaluated == 2**n_moving
+        assert_solves(ordered, n_moving + 1)
+        assert_solves(exact, 2**n_moving)
         assert ordered.transitioning == exact.transitioning == n_moving
         assert_close(ordered.tau, own_ordered(inst), scale_of(inst))
     # m = 2: ordered − exact = h_low (1 − h_high) · (bilinear coefficient of h_i h_j), so the two
@@ -1044,8 +1076,10 @@ def _solve_levels(levels: object) -> Callable[[], object]:
 
 
 def _too_many(n_moving: int, **options: object) -> Callable[[], object]:
+    """The reference engine's bound (the fast engine has a work bound instead, and goes on)."""
     A, _ = _valid()
     rng = np.random.default_rng(1)
+    solve = engine_reference.solve
     level = [
         Block(rng.standard_normal((1, 5)), rng.standard_normal(1), 0.5) for _ in range(n_moving)
     ]
@@ -1147,6 +1181,8 @@ def test_error_hierarchy():
 
 
 def test_too_many_transitions_has_ordered_escape_hatch():
+    """The reference engine raises beyond max_transitioning, and says what to do."""
+    solve = engine_reference.solve
     A, _ = _valid()
     rng = np.random.default_rng(2)
     level = [Block(rng.standard_normal((1, 5)), rng.standard_normal(1), 0.5) for _ in range(13)]
@@ -1187,10 +1223,18 @@ def test_solve_leaves_inputs_untouched():
         ({"rank_rtol": 2.0}, "rank_rtol must be a number in"),
         ({"max_transitioning": "x"}, "max_transitioning must be an int"),
         ({"max_transitioning": -1}, "max_transitioning must be >= 0"),
+        ({"max_subsets": "x"}, "max_subsets must be an int"),
+        ({"max_subsets": 0}, "max_subsets must be >= 1"),
     ],
 )
 def test_invalid_options(options, match):
     A, levels = _valid()
+    option = next(iter(options))
+    bounds = {"max_subsets": "fast", "max_transitioning": "reference"}  # each engine's own bound
+    if bounds.get(option, ENGINE) != ENGINE:
+        with pytest.raises(TypeError, match="unexpected keyword"):
+            solve(A, levels, **options)
+        return
     with pytest.raises(ValueRangeError, match=match):
         solve(A, levels, **options)
 
@@ -1314,6 +1358,8 @@ def test_repeated_fading_sigma_does_not_depend_on_the_basis(angle):
 
 
 def test_fading_directions_count_against_max_transitioning():
+    """The reference engine counts fading directions against its max_transitioning."""
+    solve = engine_reference.solve
     n = 4
     J = np.sqrt([[0.012, 0, 0, 0], [0, 0.014, 0, 0], [0, 0, 0.016, 0]]) @ np.eye(n)
     level = FilteredLevel([Block(J, np.ones(3))], SingularFilter(sigma_high=0.02, sigma_low=0.01))

@@ -10,7 +10,18 @@ from taskstack.tasks import JointPosture, Pose, Position
 
 
 def _h(stack: Stack, t: float) -> dict[str, float]:
+    stack.advance(t)
     return {item.task.name: item.ramp for row in stack.active(t) for item in row}
+
+
+def test_active_is_a_pure_query():
+    stack = Stack([[JointPosture()]])
+    stack.insert(Position("tool0"), into="level0", over=1.0)
+    before = [[(i.task.name, i.ramp) for i in row] for row in stack.active(3.0)]
+    assert before == [[("posture", 1.0), ("position:tool0", 0.0)]]  # not started: no tick yet
+    assert [[(i.task.name, i.ramp) for i in row] for row in stack.active(3.0)] == before
+    stack.advance(1.0)  # the first tick starts the ramp
+    assert _h(stack, 1.5)["position:tool0"] == pytest.approx(0.5)
 
 
 def test_levels_by_name_and_order():
@@ -68,7 +79,7 @@ def test_errors(dynamics):
 
 def test_schedule_validation():
     stack = Stack([[JointPosture()]])
-    stack.active(2.0)  # the controller has ticked at t = 2 s
+    stack.advance(2.0)  # the controller has ticked at t = 2 s
     with pytest.raises(StackError, match="before the last control tick"):
         stack.insert(Position("tool0"), into="level0", at=1.0)
     with pytest.raises(StackError, match="finite time"):
@@ -76,7 +87,7 @@ def test_schedule_validation():
     with pytest.raises(StackError, match="at must be a time in s"):
         stack.remove("posture", at="soon")
     with pytest.raises(NonFiniteError, match="time must be finite"):
-        stack.active(float("inf"))
+        stack.advance(float("inf"))
 
 
 def test_a_level_belongs_to_one_stack():

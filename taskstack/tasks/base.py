@@ -28,7 +28,7 @@ Write a task::
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,15 +39,15 @@ from taskstack.errors import ShapeError, TaskError
 __all__ = ["Task", "TaskBase", "TaskEvaluation", "TaskGroup", "TaskPart"]
 
 
-@dataclass(frozen=True)
-class TaskEvaluation:
+class TaskEvaluation(NamedTuple):
     """One task at one tick.
 
     Attributes:
         jacobian: J (m, n).
         drift: J̇ q̇ (m,).
         command: f*, desired task acceleration (m,).
-        compensated_command: f̂ = f* + J A⁻¹ (b + g) − J̇ q̇ (m,), what the engine receives.
+        compensated_command: f̂ = f* + J A⁻¹ (b + g) − J̇ q̇ (m,), what the engine receives; None
+            for a block at h = 0 (left out of the hierarchy, so never formed).
         activation: the task's own activation h in [0, 1] (stack ramps multiply it).
         error: task error (m,) in the task's units (target − actual), or None if undefined.
         x: the task's coordinates (for logs and plots), or None if undefined.
@@ -57,7 +57,7 @@ class TaskEvaluation:
     jacobian: np.ndarray
     drift: np.ndarray
     command: np.ndarray
-    compensated_command: np.ndarray
+    compensated_command: np.ndarray | None
     activation: float
     error: np.ndarray | None
     x: np.ndarray | None = None
@@ -127,6 +127,10 @@ class TaskBase(ABC):
 
     @staticmethod
     def _checked(label: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+        """``value`` as a float array of ``shape``: as is when it already is one (the control
+        loop's case; finiteness is checked once, on the torque), else converted and checked."""
+        if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape:
+            return value
         try:
             return as_array(label, value, shape)
         except ShapeError as exc:
@@ -138,29 +142,36 @@ class TaskBase(ABC):
         state: DynamicsState,
         parts: tuple[object, object, object, object, object, object, object, tuple[str, ...]],
     ) -> TaskEvaluation:
-        """Validate what a subclass computed and derive f̂ = f* + J A⁻¹ (b + g) − J̇ q̇."""
+        """Check what a subclass computed and derive f̂ = f* + J A⁻¹ (b + g) − J̇ q̇ (not for a block
+        at h = 0, which the engine leaves out: its compensated command is None)."""
         jacobian, drift, command, activation, error, x, x_desired, units = parts
-        jacobian = as_array(f"{label} jacobian", jacobian, (None, self.model.nv))
-        m = jacobian.shape[0]
+        n = self.model.nv
+        if type(jacobian) is np.ndarray and jacobian.ndim == 2 and jacobian.shape[1] == n:
+            m = jacobian.shape[0]
+            jacobian = self._checked(f"{label} jacobian", jacobian, (m, n))
+        else:
+            jacobian = as_array(f"{label} jacobian", jacobian, (None, n))
+            m = jacobian.shape[0]
         drift = self._checked(f"{label} drift", drift, (m,))
         command = self._checked(f"{label} command", command, (m,))
         if error is not None:
             error = self._checked(f"{label} error", error, (m,))
-        if x is not None:
+        if x is not None and not (type(x) is np.ndarray and x.ndim == 1):
             x = as_array(f"{label} coordinates", np.ravel(x), (None,))
-        if x_desired is not None:
+        if x_desired is not None and not (
+            type(x_desired) is np.ndarray
+            and x_desired.ndim == 1
+            and (x is None or x_desired.shape == x.shape)
+        ):
             shape = (None,) if x is None else x.shape
             x_desired = as_array(f"{label} desired coordinates", np.ravel(x_desired), shape)
+        if not (type(activation) is float and 0.0 <= activation <= 1.0):
+            activation = as_activation(f"{label} activation", activation)
+        compensated = (
+            None if activation == 0.0 else command + jacobian @ state.nonlinear_acceleration - drift
+        )
         return TaskEvaluation(
-            jacobian=jacobian,
-            drift=drift,
-            command=command,
-            compensated_command=command + jacobian @ state.nonlinear_acceleration - drift,
-            activation=as_activation(f"{label} activation", activation),
-            error=error,
-            x=x,
-            x_desired=x_desired,
-            x_units=tuple(units),
+            jacobian, drift, command, compensated, activation, error, x, x_desired, tuple(units)
         )
 
 
@@ -229,8 +240,7 @@ class Task(TaskBase):
         return [(self.name, self.evaluate(state, t))]
 
 
-@dataclass(frozen=True)
-class TaskPart:
+class TaskPart(NamedTuple):
     """One block of a :class:`TaskGroup` at one tick, as the subclass computes it.
 
     Attributes:
@@ -263,10 +273,18 @@ class TaskGroup(TaskBase):
         """Every part at this tick, including those at h = 0 (so that logs stay aligned)."""
 
     def evaluate_parts(self, state: DynamicsState, t: float) -> list[tuple[str, TaskEvaluation]]:
-        """(``"<group>:<part>"``, evaluation) per part."""
+        """(``"<group>:<part>"``, evaluation) per part. A part at h = 0 is left out of the
+        hierarchy, so it is passed on for the logs as it is, unchecked and without f̂."""
         out = []
+        prefix = self.name + ":"
         for part in self.parts(state, t):
-            name = f"{self.name}:{part.name}"
+            name = prefix + part.name
+            if type(part.activation) is float and part.activation == 0.0:
+                out.append((name, TaskEvaluation(
+                    part.jacobian, part.drift, part.command, None, 0.0,
+                    part.error, part.x, part.x_desired, part.x_units,
+                )))  # fmt: skip
+                continue
             fields = (
                 part.jacobian, part.drift, part.command, part.activation,
                 part.error, part.x, part.x_desired, part.x_units,

@@ -12,7 +12,7 @@ from __future__ import annotations
 from abc import abstractmethod
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo
 from taskstack.errors import TaskError
@@ -25,17 +25,24 @@ __all__ = ["Orientation", "Pose", "Position", "check_rotation", "rotation_error"
 
 def rotation_error(rotation_target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """``log(R_d Rᵀ)``: the rotation vector (3,), rad, world axes, turning R onto R_d."""
-    return Rotation.from_matrix(rotation_target @ rotation.T).as_rotvec()
+    return pin.log3(rotation_target @ rotation.T)
 
 
 def check_rotation(value: np.ndarray) -> None:
     """TaskError unless ``value`` is a rotation matrix (orthonormal, det 1, to 1e-6)."""
-    if abs(np.linalg.det(value) - 1.0) > 1e-6 or not np.allclose(
-        value @ value.T, np.eye(3), atol=1e-6
-    ):
+    R = value
+    det = (
+        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+    )
+    if not (abs(det - 1.0) <= 1e-6 and np.abs(R @ R.T - _EYE3).max() <= 1e-6):
         raise TaskError(
             f"orientation target must be a rotation matrix (orthonormal, det 1), got {value}"
         )
+
+
+_EYE3 = np.eye(3)
 
 
 class _FrameTask(Task):

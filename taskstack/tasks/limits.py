@@ -14,8 +14,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from taskstack._checks import as_array, as_positive
-from taskstack.activation import joint_limit_activation
-from taskstack.dynamics import DynamicsState, ModelInfo
+from taskstack.dynamics import DynamicsState, ModelInfo, read_only
 from taskstack.errors import ShapeError, TaskError, ValueRangeError
 from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
@@ -97,29 +96,39 @@ class JointLimits(TaskGroup):
                     f"joint {joint!r}: buffer must be in (0, (upper − lower)/2] = "
                     f"(0, {(upper[i] - lower[i]) / 2:.4g}] rad, got {buffer[i]}"
                 )
-        self._rows = np.eye(n)
+        idx = self._indices
+        self._lo, self._up, self._beta = lower[idx], upper[idx], buffer[idx]
+        self._middle = 0.5 * (self._lo + self._up)
+        self._rows = [read_only(np.eye(n)[i : i + 1]) for i in idx]
+        self._zero = read_only(np.zeros(1))
 
     def parts(self, state: DynamicsState, t: float) -> list[TaskPart]:
-        out = []
-        for i, joint in zip(self._indices, self._names, strict=True):
-            q, dq = float(state.q[i]), float(state.dq[i])
-            lower, upper, beta = self.lower[i], self.upper[i], self.buffer[i]
-            middle = 0.5 * (lower + upper)
-            edge = lower + beta if q < middle else upper - beta  # the edge it entered through
-            out.append(
-                TaskPart(
-                    name=joint,
-                    jacobian=self._rows[i : i + 1],
-                    drift=np.zeros(1),
-                    command=np.array([self.kp * (edge - q) - self.kv * dq]),
-                    activation=joint_limit_activation(q, lower, upper, beta),
-                    error=np.array([edge - q]),
-                    x=np.array([q]),
-                    x_desired=np.array([edge]),
-                    x_units=("rad",),
-                )
+        q, dq = state.q[self._indices], state.dq[self._indices]
+        lower, upper, beta = self._lo, self._up, self._beta
+        edge = np.where(q < self._middle, lower + beta, upper - beta)  # the edge it entered through
+        # Spec §4 for every joint at once (joint_limit_activation, vectorised).
+        distance = np.minimum(q - lower, upper - q)
+        h = np.where(
+            distance <= 0.0,
+            1.0,
+            np.where(distance < beta, 0.5 * (1.0 + np.cos(np.pi * distance / beta)), 0.0),
+        )
+        command = self.kp * (edge - q) - self.kv * dq
+        error = edge - q
+        return [
+            TaskPart(
+                name,
+                row,
+                self._zero,
+                command[j : j + 1],
+                float(h[j]),
+                error[j : j + 1],
+                q[j : j + 1],
+                edge[j : j + 1],
+                ("rad",),
             )
-        return out
+            for j, (name, row) in enumerate(zip(self._names, self._rows, strict=True))
+        ]
 
 
 def per_joint(what: str, spec: Limits, model: ModelInfo, default: np.ndarray) -> np.ndarray:

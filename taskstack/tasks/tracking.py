@@ -72,11 +72,20 @@ class Tracking:
             reference = Constant(self._value(reference.value))
         self._reference: Reference | None = reference
         self._cache: tuple[float, ReferenceSample] | None = None
+        self._constant: ReferenceSample | None = None  # a held target: sampled once, for good
 
     def sample(self, t: float, current: np.ndarray) -> ReferenceSample:
         """The reference at ``t``; the first call with no target holds ``current``."""
+        if self._constant is not None:
+            return self._constant
         if self._reference is None:
-            self._reference = Constant(np.array(current, dtype=float))
+            self._reference = Constant(self._value(np.array(current, dtype=float)))
+        if isinstance(self._reference, Constant):  # validated when set: no per-tick checks
+            zero, value = np.zeros(self._dim), np.array(self._reference.value)
+            for array in (zero, value):
+                array.setflags(write=False)
+            self._constant = ReferenceSample(value, zero, zero)
+            return self._constant
         if self._cache is None or self._cache[0] != t:
             raw = self._reference.sample(t)
             self._cache = (
