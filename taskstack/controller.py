@@ -17,10 +17,11 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 
+from taskstack import engine_reference
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
 from taskstack.engine import (
     DEFAULT_MAX_SUBSETS,
@@ -98,6 +99,9 @@ class Controller:
         max_subsets: the bound on a tick's work (leaves of the engine's branch tree); transitions
             beyond it are combined by the ordered coupling, continuously, and reported in
             ``record.engine.approximated`` (see :mod:`taskstack.engine`).
+        engine: ``"fast"`` (:mod:`taskstack.engine`) or ``"reference"``
+            (:mod:`taskstack.engine_reference`, the straightforward implementation, exact at any m
+            and slow: for checking and benchmarking; it raises beyond its own max_transitioning).
     """
 
     def __init__(
@@ -109,6 +113,7 @@ class Controller:
         method: Method = "exact",
         rank_rtol: float = DEFAULT_RANK_RTOL,
         max_subsets: int = DEFAULT_MAX_SUBSETS,
+        engine: Literal["fast", "reference"] = "fast",
     ) -> None:
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         if not isinstance(self.robot, RobotDescription):
@@ -121,12 +126,13 @@ class Controller:
         self.stack = stack
         self.stack.bind(self.dynamics.model)
         check_options(method, rank_rtol, max_subsets)
+        if engine not in ("fast", "reference"):
+            raise TaskError(f"engine must be 'fast' or 'reference', got {engine!r}")
+        self.engine = engine
         self._plan = TransitionPlan(max_subsets)
-        self._solve_options = {
-            "method": method,
-            "rank_rtol": rank_rtol,
-            "max_subsets": max_subsets,
-        }
+        self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
+        if engine == "fast":
+            self._solve_options.update(max_subsets=max_subsets, check=False)
 
     @property
     def model(self) -> ModelInfo:
@@ -177,9 +183,12 @@ class Controller:
             levels.append(
                 blocks if level.singular is None else FilteredLevel(blocks, level.singular)
             )
-        exact = self._plan.update(moving)
         try:
-            result = solve(state.mass, levels, exact=exact, check=False, **self._solve_options)
+            if self.engine == "fast":
+                exact = self._plan.update(moving)
+                result = solve(state.mass, levels, exact=exact, **self._solve_options)
+            else:
+                result = engine_reference.solve(state.mass, levels, **self._solve_options)
         except NonFiniteError:
             _blame_non_finite(evaluated)
             raise
