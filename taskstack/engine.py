@@ -352,6 +352,9 @@ class _Batch:
         self.free = np.full(size, n)
         self.surplus_on = surplus_on
         self.all_on = size - 1
+        # Branches with every transitioning block on (any fading directions): their weighted mean
+        # is τ*(F ∪ M), the hierarchy the diagnostics describe.
+        self.blocks_on = np.arange(size) == size - 1
 
     @property
     def size(self) -> int:
@@ -366,6 +369,9 @@ class _Batch:
         self.free = np.repeat(self.free, factor)
         self.surplus_on = np.repeat(self.surplus_on, factor, axis=0)
         self.all_on = self.all_on * factor + factor - 1
+        self.blocks_on = np.repeat(self.blocks_on, factor) & np.tile(
+            np.arange(factor) == factor - 1, len(self.blocks_on)
+        )
 
 
 _MASKS: dict[int, np.ndarray] = {}
@@ -502,7 +508,8 @@ class _Solver:
         tau = self.mass.factor @ u
         if not np.all(np.isfinite(tau)):
             raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
-        u_all = batch.u[batch.all_on]
+        on = batch.w * batch.blocks_on
+        u_all = on @ batch.u / on.sum()
         levels = []
         for rows, (dim, rank, directions) in zip(self.rows, diagnostics, strict=True):
             residual = 0.0 if rows is None else float(np.linalg.norm(rows.f - rows.J @ u_all))
@@ -708,6 +715,7 @@ class _Solver:
         batch.w = batch.w[parents] * np.array([c[1] for c in children])
         batch.free = batch.free[parents] - np.array([c[4] for c in children])
         batch.surplus_on = batch.surplus_on[parents]
+        batch.blocks_on = batch.blocks_on[parents]
         batch.all_on = all_on_child
         return result
 

@@ -6,7 +6,8 @@ the stack), error (target − actual), coordinates x and desired x_d (NaN where 
 npz keys: ``time`` (T,), ``q``, ``dq``, ``tau`` (T, n), ``joint_names`` (n,), ``task_names`` (K,),
 ``task_levels`` (K,), and per task ``activation/<task>`` (T,), ``error/<task>``, ``x/<task>``,
 ``x_desired/<task>`` (T, m), ``x_units/<task>`` (m,), and per filtered level
-``singular_values/<level>``, ``singular_activation/<level>`` (T, d). CSV columns: ``time``, ``q:<joint>``,
+``singular_values/<level>``, ``singular_activation/<level>`` (T, d), and the engine's work per tick
+``engine/subsets`` and ``engine/approximated`` (T,). CSV columns: ``time``, ``q:<joint>``,
 ``dq:<joint>``, ``tau:<joint>``, ``h:<task>``, ``error:<task>:<i>``, ``x:<task>:<i>``,
 ``x_desired:<task>:<i>``.
 """
@@ -43,6 +44,10 @@ class RunLog:
         singular_values, singular_activation: level name → (T, d): for each level with a
             SingularFilter, σ_i of its directions (ascending, NaN-padded to the level's rows) and
             their activations h(σ_i) (spec §6).
+        subsets: (T,) ordinary hierarchical solves the engine made at each tick (empty if not
+            recorded).
+        approximated: (T,) transitions combined by the ordered coupling at each tick because the
+            work bound was reached (0: exact IDVA; empty if not recorded).
     """
 
     time: np.ndarray
@@ -58,6 +63,8 @@ class RunLog:
     x_units: dict[str, tuple[str, ...]] = field(default_factory=dict)
     singular_values: dict[str, np.ndarray] = field(default_factory=dict)
     singular_activation: dict[str, np.ndarray] = field(default_factory=dict)
+    subsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    approximated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def task_names(self) -> tuple[str, ...]:
@@ -96,6 +103,8 @@ class RunLog:
         for level, values in self.singular_values.items():
             arrays[f"singular_values/{level}"] = values
             arrays[f"singular_activation/{level}"] = self.singular_activation[level]
+        arrays["engine/subsets"] = np.asarray(self.subsets)
+        arrays["engine/approximated"] = np.asarray(self.approximated)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, **arrays)
         return path
@@ -166,6 +175,11 @@ class RunLog:
                     key.split("/", 1)[1]: data[key]
                     for key in data.files
                     if key.startswith("singular_activation/")
+                },
+                **{
+                    name: data[f"engine/{name}"]
+                    for name in ("subsets", "approximated")
+                    if f"engine/{name}" in data.files
                 },
                 **per_task,
             )

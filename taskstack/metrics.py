@@ -45,6 +45,9 @@ class RunMetrics:
         joint_limit_margin: per joint, the smallest distance to either position limit, rad
             (negative: the limit was passed).
         tasks: TaskMetrics by task name.
+        max_subsets_evaluated: the most ordinary hierarchical solves the engine made in one tick.
+        approximated_ticks: ticks at which the work bound was reached and some transitions were
+            combined by the ordered coupling instead of exactly (0: exact IDVA throughout).
     """
 
     duration: float
@@ -54,6 +57,8 @@ class RunMetrics:
     torque_limit_ratio: float
     joint_limit_margin: dict[str, float]
     tasks: dict[str, TaskMetrics]
+    max_subsets_evaluated: int = 0
+    approximated_ticks: int = 0
 
     def as_dict(self) -> dict:
         """Plain dict, strict-JSON serialisable: NaN and ±inf become None."""
@@ -65,6 +70,12 @@ class RunMetrics:
             f"duration {self.duration:.3f} s, {self.ticks} ticks",
             f"max torque step between ticks  {self.max_torque_step:.4g} N·m",
             f"max |torque| / effort limit     {self.torque_limit_ratio:.3f}",
+            f"engine: up to {self.max_subsets_evaluated} solves a tick, "
+            + (
+                "exact IDVA throughout"
+                if not self.approximated_ticks
+                else f"{self.approximated_ticks} ticks over the work bound (ordered coupling)"
+            ),
             "joint   max |tau| [N·m]   limit margin [rad]",
         ]
         for joint, tau in self.max_torque.items():
@@ -111,4 +122,6 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         torque_limit_ratio=float((max_tau / model.effort_limit).max()),
         joint_limit_margin=dict(zip(log.joint_names, map(float, margin), strict=True)),
         tasks=tasks,
+        max_subsets_evaluated=int(log.subsets.max()) if len(log.subsets) else 0,
+        approximated_ticks=int(np.count_nonzero(log.approximated)),
     )

@@ -71,6 +71,7 @@ def run(
     n = len(simulator.joint_names)
     time = np.empty(ticks)
     qs, dqs, taus = np.empty((ticks, n)), np.empty((ticks, n)), np.empty((ticks, n))
+    subsets, approximated = np.zeros(ticks, dtype=int), np.zeros(ticks, dtype=int)
     levels: dict[str, str] = {}
     units: dict[str, tuple[str, ...]] = {}
     singular: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -80,6 +81,7 @@ def run(
     for k in range(ticks):
         record = controller.compute(state.q, state.dq, state.time)
         time[k], qs[k], dqs[k], taus[k] = state.time, state.q, state.dq, record.tau
+        subsets[k], approximated[k] = record.engine.subsets_evaluated, record.engine.approximated
         for name, task in record.tasks.items():
             levels.setdefault(name, task.level)
             if task.x_units:
@@ -127,5 +129,7 @@ def run(
         x_units=units,
         singular_values={name: pair[0] for name, pair in singular.items()},
         singular_activation={name: pair[1] for name, pair in singular.items()},
+        subsets=subsets,
+        approximated=approximated,
         **per_task,
     )

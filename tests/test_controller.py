@@ -11,7 +11,9 @@ from taskstack import Controller, Level, Stack
 from taskstack.errors import NonFiniteError, TaskError, UnknownNameError
 from taskstack.plugins import registry
 from taskstack.references import MinimumJerk
+from taskstack.robots import load
 from taskstack.runner import run
+from taskstack.scenarios import ScenarioContext
 from taskstack.tasks import JointPosture, Pose
 
 DT = 0.002
@@ -167,3 +169,33 @@ def test_abrupt_insertion_jumps(arm6, start):
     assert len(switched) == 2  # on at 0.6 s, off at 1.2 s
     assert abrupt.torque_steps()[switched].min() > 20.0
     assert abrupt.torque_steps()[switched].min() > 20 * ramped.max_torque_step()
+
+
+@pytest.mark.parametrize("name", sorted(registry().scenarios))
+def test_fast_engine_equals_reference_through_every_scenario(name):
+    """Closed loop on the integrator with the fast engine; at every 5th tick the reference engine
+    computes the torque of the same state and stack: equal to 1e-9 relative, and exact IDVA."""
+    spec = registry().scenarios.get_obj(name)
+    robot = load(spec.robot)
+    dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+    q0 = np.array(robot.home_q if spec.start is None else spec.start(robot), dtype=float)
+    stack = spec.build(ScenarioContext(robot, dynamics.model, q0, dynamics))
+    fast = Controller(robot, stack, dynamics=dynamics)
+    reference = Controller(robot, stack, dynamics=dynamics, engine="reference")
+    sim = registry().simulators.get_obj("integrator")(robot, dt=spec.control_period)
+    state = sim.reset(q0)
+    worst, compared, transitions = 0.0, 0, 0
+    for k in range(round(spec.duration / spec.control_period)):
+        record = fast.compute(state.q, state.dq, state.time)
+        assert record.engine.approximated == 0
+        if k % 5 == 0:
+            expected = reference.compute(state.q, state.dq, state.time).tau
+            worst = max(
+                worst, float(np.abs(record.tau - expected).max() / max(1.0, np.abs(expected).max()))
+            )
+            compared += 1
+            transitions += record.engine.subsets_evaluated > 1
+        state = sim.step(record.tau)
+    assert compared > 100 and worst <= 1e-9, (name, worst)
+    if name not in ("pose_step", "paper_6_1_potential_field"):  # nothing in transition
+        assert transitions > 0, f"{name}: no tick in transition was compared"

@@ -1,0 +1,264 @@
+"""The fast engine's own features: agreement with the reference through batches, filters and
+empty levels; the work bound (continuous, exact at the vertices, reported); TransitionPlan.
+
+Every identity of ``tests/test_engine.py`` already runs on both engines; this file covers what only
+the fast engine has.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+from taskstack import engine_reference
+from taskstack.engine import (
+    DEFAULT_MAX_SUBSETS,
+    Block,
+    FilteredLevel,
+    SingularFilter,
+    TransitionPlan,
+    solve,
+)
+from taskstack.errors import ValueRangeError
+
+RTOL = 1e-9
+
+
+def random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    X = rng.normal(size=(n, n))
+    return X @ X.T + n * np.eye(n)
+
+
+def random_stack(
+    rng: np.random.Generator, n: int, shape: list[tuple[int, ...]], moving: int, filtered: set[int]
+) -> list:
+    """Levels of blocks of the given row counts; ``moving`` random blocks get 0 < h < 1, one gets
+    h = 0; the levels in ``filtered`` get a SingularFilter with a band around their smallest σ."""
+    blocks = [
+        [Block(rng.normal(size=(m, n)), rng.normal(size=m) * 3.0) for m in level] for level in shape
+    ]
+    keys = [(k, i) for k, level in enumerate(shape) for i in range(len(level))]
+    chosen = rng.permutation(len(keys))[: moving + 1]
+    for j, index in enumerate(chosen):
+        k, i = keys[index]
+        h = 0.0 if j == moving else float(rng.uniform(0.05, 0.95))
+        b = blocks[k][i]
+        blocks[k][i] = Block(b.jacobian, b.command, h)
+    levels: list = []
+    for k, level in enumerate(blocks):
+        if k in filtered:
+            levels.append(FilteredLevel(level, SingularFilter(sigma_high=3.0, sigma_low=0.5)))
+        else:
+            levels.append(level)
+    return levels
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b) / max(1.0, np.linalg.norm(b)))
+
+
+CASES = [
+    # n, level shapes (rows per block), moving blocks, filtered levels
+    (7, [(1, 1, 1), (3,), (3,), (7,)], 3, set()),
+    (7, [(1, 1, 1, 1), (3,), (3,), (7,)], 4, {1}),
+    (6, [(2,), (3, 1), (3,), (1,), (6,)], 5, {2}),
+    (7, [(1,) * 6, (3,), (3,), (7,)], 6, set()),
+    (5, [(2, 2), (3,), (5,)], 2, {0, 1}),
+    (7, [(), (3,), (), (3,), (7,)], 1, set()),  # empty levels
+    (4, [(3, 2), (4,)], 2, {0}),  # a level with more rows than joints
+]
+
+
+@pytest.mark.parametrize(("seed", "case"), list(itertools.product(range(8), range(len(CASES)))))
+def test_fast_engine_equals_reference(seed, case):
+    n, shape, moving, filtered = CASES[case]
+    rng = np.random.default_rng(100 * case + seed)
+    A = random_spd(rng, n)
+    levels = random_stack(rng, n, shape, moving, filtered)
+    fast = solve(A, levels, max_subsets=4096)
+    reference = engine_reference.solve(A, levels)
+    assert fast.approximated == 0
+    assert relative(fast.tau, reference.tau) <= RTOL
+    assert (fast.transitioning, fast.dropped) == (reference.transitioning, reference.dropped)
+    for got, want in zip(fast.levels, reference.levels, strict=True):
+        assert (got.dim, got.rank) == (want.dim, want.rank)
+        assert got.residual == pytest.approx(want.residual, rel=1e-7, abs=1e-9)
+        np.testing.assert_allclose(np.array(got.directions), np.array(want.directions), atol=1e-9)
+
+
+def test_stops_where_no_freedom_is_left():
+    """A full-rank level takes every degree of freedom: the levels below are not solved, and
+    their transitions are not branched."""
+    rng = np.random.default_rng(3)
+    A = random_spd(rng, 5)
+    below = [Block(rng.normal(size=(1, 5)), rng.normal(size=1), 0.5) for _ in range(4)]
+    levels = [[Block(np.eye(5), rng.normal(size=5))], below]
+    fast = solve(A, levels)
+    reference = engine_reference.solve(A, levels)
+    assert fast.subsets_evaluated == 1 and reference.subsets_evaluated == 16
+    assert relative(fast.tau, reference.tau) <= RTOL
+    assert [d.rank for d in fast.levels] == [5, 0]
+
+
+# --------------------------------------------------------------------------------------------------
+# The work bound
+# --------------------------------------------------------------------------------------------------
+
+
+def one_level(rng: np.random.Generator, n: int, count: int, h: list[float]) -> tuple:
+    """A mass matrix and [[count 1-D blocks named b0..], [posture]], activations h."""
+    A = random_spd(rng, n)
+    rows = rng.normal(size=(count, n))
+    f = rng.normal(size=count) * 5.0
+    level = [Block(rows[i : i + 1], f[i : i + 1], h[i], f"b{i}") for i in range(count)]
+    return A, [level, [Block(np.eye(n), rng.normal(size=n), 1.0, "posture")]], rows, f
+
+
+def with_h(levels: list, h: list[float]) -> list:
+    top = [Block(b.jacobian, b.command, hi, b.name) for b, hi in zip(levels[0], h, strict=True)]
+    return [top, levels[1]]
+
+
+def test_bound_reached_is_reported_and_bounded():
+    rng = np.random.default_rng(5)
+    h = [0.3, 0.6, 0.45, 0.8, 0.2]
+    A, levels, _, _ = one_level(rng, 7, 5, h)
+    result = solve(A, levels, max_subsets=8)
+    # 3 exact (2^3 = 8 leaves), the 4th and 5th in the ordered coupling: 8 × 3 leaves at most.
+    assert result.approximated == 2 and result.transitioning == 5
+    assert result.subsets_evaluated <= 8 * 3
+    exact = solve(A, levels, max_subsets=32)
+    assert exact.approximated == 0 and exact.subsets_evaluated == 32
+    reference = engine_reference.solve(A, levels)
+    assert relative(exact.tau, reference.tau) <= RTOL
+    # The approximation is the expectation under another coupling: close, not equal.
+    error = relative(result.tau, reference.tau)
+    assert 0.0 < error < 0.2
+
+
+def test_bound_is_exact_at_the_vertices_and_for_one_surplus_block():
+    """At every vertex of the h-cube the draw is deterministic; one surplus block alone is coupled
+    with nothing, so it is exact too."""
+    rng = np.random.default_rng(6)
+    A, levels, _, _ = one_level(rng, 6, 4, [0.5] * 4)
+    for vertex in itertools.product((0.0, 1.0), repeat=2):
+        h = [0.3, 0.7, *vertex]
+        lv = with_h(levels, h)
+        bounded = solve(A, lv, max_subsets=4)
+        assert relative(bounded.tau, engine_reference.solve(A, lv).tau) <= RTOL
+    lv = with_h(levels, [0.3, 0.7, 0.4, 1.0])
+    bounded = solve(A, lv, max_subsets=4)  # 2 exact + 1 surplus
+    assert bounded.approximated == 0
+    assert relative(bounded.tau, engine_reference.solve(A, lv).tau) <= RTOL
+
+
+def test_bound_keeps_the_torque_continuous_in_every_h():
+    """Sweep each activation through (0, 1) with the others fixed, over the bound: the torque is
+    affine in each h separately (as exact IDVA is), so its second differences vanish, and it meets
+    the exact value where the swept h reaches 0 or 1 and the rest is at a vertex."""
+    rng = np.random.default_rng(7)
+    h0 = [0.35, 0.6, 0.25, 0.7, 0.5]
+    A, levels, _, _ = one_level(rng, 7, 5, h0)
+    plan_exact = {"b0", "b1"}  # a plan: b0, b1 exact; b2..b4 in the ordered coupling
+    grid = np.linspace(0.0, 1.0, 41)
+    for j in range(5):
+        taus = []
+        for value in grid:
+            h = list(h0)
+            h[j] = float(value)
+            taus.append(solve(A, with_h(levels, h), exact=plan_exact, max_subsets=4).tau)
+        taus = np.array(taus)
+        scale = np.abs(taus).max()
+        steps = np.abs(np.diff(taus, axis=0)).max()
+        assert steps <= 0.2 * scale  # no jump: 40 steps of a bounded slope
+        if j < 2:  # exact blocks: affine in their own h
+            assert np.abs(np.diff(taus, 2, axis=0)).max() <= 1e-9 * scale
+        else:  # surplus blocks: piecewise affine (kinks where the order of the h changes)
+            kinks = np.abs(np.diff(taus, 2, axis=0)).max(axis=1) > 1e-9 * scale
+            assert np.count_nonzero(kinks) <= 2 * 3  # at most one kink per other surplus h
+    # An approximated block at h = 0 is exactly absent.
+    h = list(h0)
+    h[4] = 0.0
+    reduced = [levels[0][:4], levels[1]]
+    bounded = solve(A, with_h(levels, h), exact=plan_exact, max_subsets=4).tau
+    np.testing.assert_allclose(
+        bounded,
+        solve(A, with_h(reduced, h[:4]), exact=plan_exact, max_subsets=4).tau,
+        rtol=1e-12,
+        atol=1e-12,
+    )
+
+
+def test_bound_error_against_the_exact_form():
+    """What the ordered coupling costs, measured: over random stacks and activations, the
+    relative torque error of 2 exact + 3 surplus blocks against exact IDVA (reported in
+    docs/performance.md)."""
+    errors = []
+    for seed in range(20):
+        rng = np.random.default_rng(1000 + seed)
+        h = list(rng.uniform(0.05, 0.95, size=5))
+        A, levels, _, _ = one_level(rng, 7, 5, h)
+        bounded = solve(A, levels, max_subsets=4)
+        assert bounded.approximated == 3
+        errors.append(relative(bounded.tau, engine_reference.solve(A, levels).tau))
+    # measured: median 0.048, max 0.57 (random, strongly conflicting 1-D blocks at one level)
+    assert 0.0 < float(np.median(errors)) < 0.1 and max(errors) < 1.0
+
+
+def test_no_hang_with_many_fading_directions_and_blocks():
+    """10 + 10 fading directions in two filtered levels and 20 blocks in transition took the
+    reference minutes; the bound makes it a bounded, reported approximation."""
+    rng = np.random.default_rng(8)
+    n = 24
+    A = random_spd(rng, n)
+    band = SingularFilter(sigma_high=0.02, sigma_low=0.01)
+
+    def fading(count: int) -> np.ndarray:
+        U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        sigma = np.linspace(0.012, 0.018, count)
+        L = np.linalg.cholesky(A)
+        return (U[:count].T * np.sqrt(sigma)).T @ L.T  # J A⁻¹ Jᵀ = diag(σ) for J = √σ Uᵀ Lᵀ
+
+    blocks = [Block(rng.normal(size=(1, n)), rng.normal(size=1), 0.5, f"c{i}") for i in range(20)]
+    levels = [
+        blocks,
+        FilteredLevel([Block(fading(10), np.ones(10))], band),
+        FilteredLevel([Block(fading(10), np.ones(10))], band),
+        [Block(np.eye(n), np.zeros(n))],
+    ]
+    start = time.perf_counter()
+    result = solve(A, levels)
+    elapsed = time.perf_counter() - start
+    assert np.all(np.isfinite(result.tau)) and result.approximated > 0
+    # The exponential part is bounded (2^8 = DEFAULT_MAX_SUBSETS); the 12 surplus blocks and the
+    # surplus directions add linear factors (measured: 17 203 solves, about 2 s here).
+    assert DEFAULT_MAX_SUBSETS == 256 and result.subsets_evaluated <= 20_000
+    assert elapsed < 60.0  # a hang guard, not a benchmark
+
+
+# --------------------------------------------------------------------------------------------------
+# TransitionPlan
+# --------------------------------------------------------------------------------------------------
+
+
+def test_plan_roles_stick_while_in_transition():
+    plan = TransitionPlan(max_subsets=8)
+    assert plan.update(["a", "b"]) == {"a", "b"}
+    assert plan.update(["a", "b", "c"]) == {"a", "b", "c"}  # 2^3 = 8
+    assert plan.update(["a", "b", "c", "d", "e"]) == {"a", "b", "c"}
+    assert plan.surplus == {"d", "e"}
+    # "a" leaves: "d" and "e" keep their role (a promotion would jump); a newcomer takes the room.
+    assert plan.update(["b", "c", "d", "e"]) == {"b", "c"}
+    assert plan.update(["b", "c", "d", "e", "f"]) == {"b", "c"}  # 2^3 · 3 > 8: surplus
+    assert plan.surplus == {"d", "e", "f"}
+    assert plan.update([]) == frozenset() and plan.surplus == frozenset()
+    assert plan.update(["x"]) == {"x"}
+    plan.reset()
+    assert plan.exact == frozenset()
+    with pytest.raises(ValueRangeError, match="max_subsets must be >= 1"):
+        TransitionPlan(0)
+    with pytest.raises(ValueRangeError, match="max_subsets must be an int"):
+        TransitionPlan(2.5)  # type: ignore[arg-type]
