@@ -21,8 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from taskstack._checks import as_array
-from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, read_only
+from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, frozen, joint_vector
 from taskstack.errors import TaskError
 from taskstack.robots import RobotDescription
 from taskstack_mujoco.model import JointMap, body_ids, build_model, load_mujoco, model_info
@@ -91,8 +90,8 @@ class MujocoDynamics:
     def compute(self, q: np.ndarray, dq: np.ndarray, frames: Sequence[int] = ()) -> DynamicsState:
         """State at (q (n,) rad, q̇ (n,) rad/s) with the FrameState of each ModelInfo frame id."""
         n = self._info.nv
-        q = as_array("q", q, (n,))
-        dq = as_array("dq", dq, (n,))
+        q = joint_vector("q", q, n)
+        dq = joint_vector("dq", dq, n)
         mj, model, data, dof = self._mj, self._model, self._data, self._joints.dof
         mass, bias, gravity = joint_space_terms(model, data, self._joints, q, dq)
         dq_mujoco = data.qvel.copy()
@@ -110,12 +109,10 @@ class MujocoDynamics:
             jacobian = np.vstack((self._jacp[:, dof], self._jacr[:, dof]))
             drift = np.concatenate((self._dotp @ dq_mujoco, self._dotr @ dq_mujoco))
             states[int(frame_id)] = FrameState(
-                position_in_world=read_only(origin),
-                rotation_in_world=read_only(data.xmat[body].reshape(3, 3)),
-                velocity_in_world=read_only(jacobian @ dq),
-                jacobian_in_world=read_only(jacobian),
-                drift_in_world=read_only(drift),
+                position_in_world=frozen(origin),
+                rotation_in_world=frozen(data.xmat[body].reshape(3, 3).copy()),
+                velocity_in_world=frozen(jacobian @ dq),
+                jacobian_in_world=frozen(jacobian),
+                drift_in_world=frozen(drift),
             )
-        return DynamicsState(
-            q=q, dq=dq, mass_matrix=mass, bias=bias, gravity=gravity, frames=states
-        )
+        return DynamicsState.from_backend(q, dq, mass, bias + gravity, gravity, states)
