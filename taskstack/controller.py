@@ -186,14 +186,15 @@ class Controller:
         try:
             if self.engine == "fast":
                 exact = self._plan.update(moving)
-                result = solve(state.mass, levels, exact=exact, **self._solve_options)
+                result = solve(
+                    state.mass, levels, exact=exact, left_out=dropped, **self._solve_options
+                )
             else:
                 result = engine_reference.solve(state.mass, levels, **self._solve_options)
+                result = dataclasses.replace(result, dropped=result.dropped + dropped)
         except NonFiniteError:
             _blame_non_finite(evaluated)
             raise
-        if dropped:
-            result = dataclasses.replace(result, dropped=result.dropped + dropped)
         tau = result.tau
         for h, evaluation in additive:  # without priority: τ += h Jᵀ Λ f*  (spec §8)
             J = evaluation.jacobian

@@ -101,6 +101,8 @@ DEFAULT_MAX_SUBSETS = 256
 #: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
 #: (their eigenspace does not depend on the basis eigh picks inside it).
 SIGMA_GROUPING_RTOL = 1e-6
+#: Up to this many branches a level is solved branch by branch (2-D arrays), beyond it as a batch.
+SMALL_BATCH = 4
 
 
 @dataclass(frozen=True)
@@ -268,6 +270,7 @@ def solve(
     exact: Collection[str] | None = None,
     paper_literal: bool = False,
     check: bool = True,
+    left_out: int = 0,
 ) -> EngineResult:
     """Joint torque of IDVA over ``levels`` (index 0 highest), see the module docstring.
 
@@ -288,6 +291,7 @@ def solve(
             (computed by the reference engine, every block exact).
         check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
             blocks it built from values it already checked.
+        left_out: blocks at h = 0 the caller did not pass (counted in ``dropped``).
 
     Raises:
         ShapeError, NonFiniteError, ActivationError, MassMatrixError: invalid input.
@@ -302,7 +306,9 @@ def solve(
         return engine_reference.solve(
             mass, levels, method=method, rank_rtol=rank_rtol, paper_literal=True
         )
-    return _Solver(mass, levels, method, rank_rtol, max_subsets, exact).run()
+    solver = _Solver(mass, levels, method, rank_rtol, max_subsets, exact)
+    solver.dropped += left_out
+    return solver.run()
 
 
 def hierarchy(
@@ -490,7 +496,9 @@ class _Solver:
         else:
             patterns, weights = np.zeros((1, 0), dtype=bool), np.ones(1)
         batch = _Batch(n, weights, patterns)
-        exact_below = np.cumsum([len(r.exact) if r else 0 for r in self.rows][::-1])[::-1]
+        exact_below = list(
+            itertools.accumulate([len(r.exact) if r else 0 for r in self.rows][::-1])
+        )[::-1]
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
         for k, rows in enumerate(self.rows):
             if rows is None:
@@ -506,13 +514,20 @@ class _Solver:
             diagnostics.append(self._level(rows, batch, later))
         u = batch.w @ batch.u
         tau = self.mass.factor @ u
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(float(tau.sum())):  # NaN or inf anywhere makes the sum non-finite
             raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
-        on = batch.w * batch.blocks_on
-        u_all = on @ batch.u / on.sum()
+        if batch.size == 1:
+            u_all = batch.u[0]
+        else:
+            on = batch.w * batch.blocks_on
+            u_all = on @ batch.u / on.sum()
         levels = []
         for rows, (dim, rank, directions) in zip(self.rows, diagnostics, strict=True):
-            residual = 0.0 if rows is None else float(np.linalg.norm(rows.f - rows.J @ u_all))
+            if rows is None:
+                residual = 0.0
+            else:
+                r = rows.f - rows.J @ u_all
+                residual = math.sqrt(float(r @ r))
             levels.append(LevelDiagnostics(dim, rank, residual, directions))
         return EngineResult(
             tau=tau,
@@ -531,8 +546,8 @@ class _Solver:
         J, m, n = rows.J, rows.J.shape[0], self.mass.n
         size = batch.size
         mask = self._row_mask(rows, batch)  # (B, m) float or None (every row on)
-        if size == 1 and mask is None and rows.singular is None:
-            return self._single(rows, batch)
+        if size <= SMALL_BATCH and rows.singular is None:
+            return self._small(rows, batch, mask)
         M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
         d = rows.f - batch.u @ J.T  # (B, m)
         if mask is not None:
@@ -559,12 +574,18 @@ class _Solver:
             G = M[idx] @ Mt[idx]
             if mask is not None:
                 G = G + (c[idx, None] * (1.0 - mask[idx]))[:, :, None] * np.eye(m)
-            ok, G_inv = _certified_inverse(G, threshold[idx])
-            if np.any(ok):
+            ok, R_inv = _certified_factor_inverses(G, threshold[idx])
+            if ok.all():  # the usual case: no fancy indexing
+                W = R_inv @ M[idx]  # (b, m, n): G⁻¹ = R⁻ᵀ R⁻¹
+                du[idx] = (W.transpose(0, 2, 1) @ (R_inv @ d[idx][:, :, None]))[:, :, 0]
+                dP[idx] = W.transpose(0, 2, 1) @ W
+                rank[idx] = m_on[idx]
+                todo[idx] = False
+            elif ok.any():
                 good = idx[ok]
-                K = Mt[good] @ G_inv[ok]  # (b, n, m)
-                du[good] = np.einsum("bnm,bm->bn", K, d[good])
-                dP[good] = K @ M[good]
+                W = R_inv[ok] @ M[good]
+                du[good] = (W.transpose(0, 2, 1) @ (R_inv[ok] @ d[good][:, :, None]))[:, :, 0]
+                dP[good] = W.transpose(0, 2, 1) @ W
                 rank[good] = m_on[good]
                 todo[good] = False
         # Rows that take every free degree of freedom: the regularised normal matrix.
@@ -574,12 +595,12 @@ class _Solver:
             H = Mt[idx] @ M[idx]
             I_minus_P = np.zeros((1, n, n)) if batch.P is None else np.eye(n) - batch.P[idx]
             H = H + c[idx][:, None, None] * I_minus_P
-            ok, H_inv = _certified_inverse(H, threshold[idx])
+            ok, R_inv = _certified_factor_inverses(H, threshold[idx])
             if np.any(ok):
                 good = idx[ok]
-                du[good] = np.einsum(
-                    "bij,bj->bi", H_inv[ok], np.einsum("bnm,bm->bn", Mt[good], d[good])
-                )
+                R_ok = R_inv[ok]
+                rhs = Mt[good] @ d[good][:, :, None]  # (b, n, 1)
+                du[good] = (R_ok.transpose(0, 2, 1) @ (R_ok @ rhs))[:, :, 0]
                 dP[good] = np.eye(n) if batch.P is None else batch.P[good]
                 rank[good] = batch.free[good]
                 todo[good] = False
@@ -599,43 +620,36 @@ class _Solver:
         a = batch.all_on
         return int(m_on[a]), int(rank[a]), ()
 
-    def _single(
-        self, rows: _Rows, batch: _Batch
+    def _small(
+        self, rows: _Rows, batch: _Batch, mask: np.ndarray | None
     ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
-        """:meth:`_level` for one branch with every row on (no transition here or above): the
-        same three forms on 2-D arrays, the inverses by a Cholesky factor ``G = R Rᵀ``
-        (``G⁻¹ = R⁻ᵀ R⁻¹``; certificate ``λ_min(G) ≥ 1/‖R⁻¹‖_F²``)."""
-        J, n = rows.J, self.mass.n
-        m, free = J.shape[0], int(batch.free[0])
-        P = None if batch.P is None else batch.P[0]
-        M = J if P is None else J @ P
-        d = rows.f - J @ batch.u[0]
-        scale = float(rows.norms2.sum())
-        threshold = self.rank_rtol * scale
-        du = dP = None
-        rank = 0
-        if m <= free:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d, ΔP = Mᵀ G⁻¹ M
-            R_inv = _certified_factor_inverse(M @ M.T, threshold)
-            if R_inv is not None:
-                W = R_inv @ M
-                du, dP, rank = W.T @ (R_inv @ d), W.T @ W, m
-        else:  # the level takes every free degree of freedom: H = Mᵀ M + c (I − P), P ← 0
-            H = M.T @ M
-            if P is not None:
-                H = H + scale * (_eye(n) - P)
-            R_inv = _certified_factor_inverse(H, threshold)
-            if R_inv is not None:
-                du, rank = R_inv.T @ (R_inv @ (M.T @ d)), free
-                dP = _eye(n) if P is None else P
-        if du is None:  # rank not certain: the reference's truncated eigendecomposition
-            sigma, U = np.linalg.eigh(M @ M.T)
-            kept = sigma > threshold
-            K = M.T @ ((U[:, kept] / sigma[kept]) @ U[:, kept].T)
-            du, dP, rank = K @ d, K @ M, int(np.count_nonzero(kept))
-        batch.u = batch.u + du
-        batch.P = (_eye(n) - dP)[None] if P is None else (P - dP)[None]
-        batch.free = batch.free - rank
-        return m, rank, ()
+        """:meth:`_level` for a few branches: each solved on its own rows with 2-D arrays, where
+        numpy's per-call cost, not arithmetic, is what a batch would pay for."""
+        n = self.mass.n
+        size = batch.size
+        P_all = batch.P
+        u_new = np.empty_like(batch.u)
+        P_new = np.empty((size, n, n))
+        ranks = np.empty(size, dtype=int)
+        dims = np.empty(size, dtype=int)
+        for b in range(size):
+            if mask is None:
+                J, f, norms2 = rows.J, rows.f, rows.norms2
+            else:
+                on = mask[b] > 0.0
+                J, f, norms2 = rows.J[on], rows.f[on], rows.norms2[on]
+            dims[b] = J.shape[0]
+            P = None if P_all is None else P_all[b]
+            if dims[b] == 0:
+                u_new[b], P_new[b], ranks[b] = batch.u[b], _eye(n) if P is None else P, 0
+                continue
+            du, P_b, ranks[b] = _solve_branch(
+                J, f, float(norms2.sum()), batch.u[b], P, int(batch.free[b]), self.rank_rtol
+            )
+            u_new[b], P_new[b] = batch.u[b] + du, P_b
+        batch.u, batch.P, batch.free = u_new, P_new, batch.free - ranks
+        a = batch.all_on
+        return int(dims[a]), int(ranks[a]), ()
 
     def _row_mask(self, rows: _Rows, batch: _Batch) -> np.ndarray | None:
         """Which rows are on in each branch (B, m), or None when every row is on everywhere."""
@@ -720,6 +734,45 @@ class _Solver:
         return result
 
 
+def _solve_branch(
+    J: np.ndarray,
+    f: np.ndarray,
+    scale: float,
+    u: np.ndarray,
+    P: np.ndarray | None,
+    free: int,
+    rank_rtol: float,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """One level in one branch, 2-D: the level's on rows J̃ (m, n) and f̂ (m,), tr = ``scale``,
+    the branch's u (n,) and P (n, n) (None: I) with ``free`` degrees of freedom. Returns Δu, the
+    new P and the level's rank, by the same three forms as the batch, the inverses by a Cholesky
+    factor ``G = R Rᵀ`` (``G⁻¹ = R⁻ᵀ R⁻¹``; certificate ``λ_min(G) ≥ 1/‖R⁻¹‖_F²``)."""
+    n = J.shape[1]
+    m = J.shape[0]
+    M = J if P is None else J @ P
+    d = f - J @ u
+    threshold = rank_rtol * scale
+    if m <= free:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d, ΔP = Mᵀ G⁻¹ M
+        R_inv = _certified_factor_inverse(M @ M.T, threshold)
+        if R_inv is not None:
+            W = R_inv @ M
+            dP = W.T @ W
+            return W.T @ (R_inv @ d), (_eye(n) - dP) if P is None else P - dP, m
+    else:  # the level takes every free degree of freedom: H = Mᵀ M + c (I − P), P ← 0
+        H = M.T @ M
+        if P is not None:
+            H = H + scale * (_eye(n) - P)
+        R_inv = _certified_factor_inverse(H, threshold)
+        if R_inv is not None:
+            return R_inv.T @ (R_inv @ (M.T @ d)), np.zeros((n, n)), free
+    # Rank not certain: the reference's truncated eigendecomposition.
+    sigma, U = np.linalg.eigh(M @ M.T)
+    kept = sigma > threshold
+    K = M.T @ ((U[:, kept] / sigma[kept]) @ U[:, kept].T)
+    dP = K @ M
+    return K @ d, (_eye(n) - dP) if P is None else P - dP, int(np.count_nonzero(kept))
+
+
 _EYES: dict[int, np.ndarray] = {}
 
 
@@ -743,24 +796,40 @@ def _certified_factor_inverse(G: np.ndarray, threshold: float) -> np.ndarray | N
     return R_inv if norm2 * threshold < 1.0 and math.isfinite(norm2) else None
 
 
-def _certified_inverse(G: np.ndarray, threshold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverses of the SPD matrices G (b, k, k) and, per matrix, whether every eigenvalue is
-    certainly above ``threshold`` (λ_min ≥ 1/‖G⁻¹‖_F). A matrix that is not invertible fails."""
+def _certified_factor_inverses(
+    G: np.ndarray, threshold: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Batched :func:`_certified_factor_inverse`: for SPD matrices G (b, k, k), R⁻¹ of their
+    Cholesky factors (b, k, k) and, per matrix, whether every eigenvalue is certainly above
+    ``threshold`` (b,). A matrix that is not positive definite fails."""
     try:
-        G_inv = np.linalg.inv(G)
-    except np.linalg.LinAlgError:
+        R = np.linalg.cholesky(G)
+        ok = np.ones(len(G), dtype=bool)
+    except np.linalg.LinAlgError:  # some member is not positive definite: factor one by one
+        R = np.zeros_like(G)
         ok = np.zeros(len(G), dtype=bool)
-        G_inv = np.zeros_like(G)
         for b in range(len(G)):
-            try:
-                G_inv[b] = np.linalg.inv(G[b])
-                ok[b] = True
-            except np.linalg.LinAlgError:
-                pass
-        norms = np.sqrt(np.einsum("bij,bij->b", G_inv, G_inv))
-        return ok & np.isfinite(norms) & (norms * threshold < 1.0), G_inv
-    norms = np.sqrt(np.einsum("bij,bij->b", G_inv, G_inv))
-    return np.isfinite(norms) & (norms * threshold < 1.0), G_inv
+            factor, _ = cholesky_and_inverse(G[b])
+            if factor is not None:
+                R[b], ok[b] = factor, True
+            else:
+                R[b] = np.eye(G.shape[1])
+    R_inv = _lower_triangular_inverses(R)
+    norms2 = np.einsum("bij,bij->b", R_inv, R_inv)
+    return ok & np.isfinite(norms2) & (norms2 * threshold < 1.0), R_inv
+
+
+def _lower_triangular_inverses(R: np.ndarray) -> np.ndarray:
+    """R⁻¹ for lower-triangular R (b, k, k) with a positive diagonal, by forward substitution
+    vectorised over the batch: k small steps instead of b LAPACK calls."""
+    k = R.shape[1]
+    X = np.zeros_like(R)
+    diagonal = np.einsum("bii->bi", R)
+    for i in range(k):
+        row = -(R[:, i : i + 1, :i] @ X[:, :i, :])[:, 0, :]  # −Σ_j<i R_ij X_j
+        row[:, i] += 1.0
+        X[:, i, :] = row / diagonal[:, i : i + 1]
+    return X
 
 
 # --------------------------------------------------------------------------------------------------

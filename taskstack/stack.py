@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from taskstack.activation import Ramp, SingularFilter
 from taskstack.dynamics import ModelInfo
@@ -41,8 +42,7 @@ class _Entry:
         return 1.0 if self.ramp is None else self.ramp.value(t)
 
 
-@dataclass(frozen=True)
-class ActiveTask:
+class ActiveTask(NamedTuple):
     """A task of a level at one tick, with the activation its stack ramp gives it."""
 
     task: TaskBase
