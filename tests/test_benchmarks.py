@@ -1,0 +1,56 @@
+"""The tick benchmark runs end to end in its quick mode and writes its docs page (no timing checks)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "tick.py"
+SECTIONS = (
+    "1. Basic stacks",
+    "2a. Levels",
+    "2b. Each extra level",
+    "3. m blocks in transition",
+    "4. Collision scenario",
+    "5. Baselines",
+    "5b. Ratios",
+    "6. Closed loop",
+    "Targets",
+)
+
+
+def _load_script():
+    spec = importlib.util.spec_from_file_location("taskstack_bench_tick", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while the class is built
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        del sys.modules[spec.name]
+    return module
+
+
+def test_short_run_prints_every_section_and_writes_the_docs(tmp_path, capsys):
+    tick = _load_script()
+    docs = tmp_path / "performance.md"
+    assert tick.main(["--short", "--write-docs", str(docs)]) == 0
+    out = capsys.readouterr().out
+    for header in SECTIONS:
+        assert f"\n{header}" in out, header
+    text = docs.read_text(encoding="utf-8")
+    assert "## Machine" in text and "pinocchio:" in text and "CPU:" in text
+    assert "## Targets" in text
+    assert "| case | target | measured | status |" in text
+    for row in (
+        "joint limits > orientation > position > posture, none in transition (Panda)",
+        "the same with m = 3 in transition (exact)",
+        "m = 6 (exact)",
+        "m = 10 (exact)",
+        "each extra level",
+        "closed loop, ramped_lock on MuJoCo, 500 Hz",
+    ):
+        assert f"| {row}" in text, row
+    assert "## Why (to be written)" in text
+    for header in SECTIONS[:-1]:
+        assert f"### {header}" in text, header
