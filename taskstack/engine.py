@@ -72,7 +72,7 @@ import itertools
 import math
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -168,8 +168,7 @@ class FilteredLevel(Sequence):
         return len(self.blocks)
 
 
-@dataclass(frozen=True)
-class LevelDiagnostics:
+class LevelDiagnostics(NamedTuple):
     """What one priority level got, in the ordinary hierarchy with every active block fully on.
 
     Attributes:
@@ -456,24 +455,41 @@ class _Solver:
                 roles[(k, i)] = block.name in exact
         surplus_h: list[float] = []
         self.rows: list[_Rows | None] = []
-        for k, level in enumerate(self.levels):
-            active = [(i, b) for i, b in enumerate(level) if b.activation > 0.0]
+        # Every active row of every level, stacked and whitened at once; levels take slices.
+        actives = [
+            [(i, b) for i, b in enumerate(level) if b.activation > 0.0] for level in self.levels
+        ]
+        blocks = [b for active in actives for _, b in active]
+        if blocks:
+            J_all = (
+                blocks[0].jacobian if len(blocks) == 1 else np.vstack([b.jacobian for b in blocks])
+            ) @ whiten.T
+            f_all = (
+                blocks[0].command
+                if len(blocks) == 1
+                else np.concatenate([b.command for b in blocks])
+            )
+        else:
+            J_all, f_all = np.zeros((0, self.mass.n)), np.zeros(0)
+        norms2_all = np.einsum("ij,ij->i", J_all, J_all)
+        self.J_all, self.f_all, self.offsets = J_all, f_all, [0]
+        offset = 0
+        for k, active in enumerate(actives):
             if not active:
                 self.rows.append(None)
+                self.offsets.append(offset)
                 continue
-            J = (
-                active[0][1].jacobian
-                if len(active) == 1
-                else np.vstack([b.jacobian for _, b in active])
-            )
-            f = (
-                active[0][1].command
-                if len(active) == 1
-                else np.concatenate([b.command for _, b in active])
-            )
-            Jw = J @ whiten.T
+            m = sum(b.dim for _, b in active)
+            here = slice(offset, offset + m)
+            offset += m
+            self.offsets.append(offset)
             rows = _Rows(
-                Jw, f, np.einsum("ij,ij->i", Jw, Jw), getattr(level, "singular", None), [], []
+                J_all[here],
+                f_all[here],
+                norms2_all[here],
+                getattr(self.levels[k], "singular", None),
+                [],
+                [],
             )
             start = 0
             for i, block in active:
@@ -490,6 +506,9 @@ class _Solver:
         self.approximated = len(surplus_h) if len(surplus_h) > 1 else 0
 
     def run(self) -> EngineResult:
+        fused = self._fused()
+        if fused is not None:
+            return fused
         n = self.mass.n
         if len(self.surplus_h):
             patterns, weights = _ordered_atoms(self.surplus_h)
@@ -512,31 +531,183 @@ class _Solver:
                 batch.expand(2 ** len(h), _subset_weights(h))
             later = int(exact_below[k + 1]) if k + 1 < len(exact_below) else 0
             diagnostics.append(self._level(rows, batch, later))
-        u = batch.w @ batch.u
-        tau = self.mass.factor @ u
-        if not math.isfinite(float(tau.sum())):  # NaN or inf anywhere makes the sum non-finite
-            raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
         if batch.size == 1:
             u_all = batch.u[0]
         else:
             on = batch.w * batch.blocks_on
             u_all = on @ batch.u / on.sum()
+        return self._result(batch.w @ batch.u, u_all, diagnostics, batch.size)
+
+    def _result(
+        self,
+        u: np.ndarray,
+        u_all: np.ndarray,
+        diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]],
+        leaves: int,
+    ) -> EngineResult:
+        """τ = L u, with per-level diagnostics; ``u_all`` is the hierarchy with every block on."""
+        tau = self.mass.factor @ u
+        if not math.isfinite(float(tau.sum())):  # NaN or inf anywhere makes the sum non-finite
+            raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
+        r = self.f_all - self.J_all @ u_all
+        squares = (r * r).tolist()
+        offsets = self.offsets
         levels = []
-        for rows, (dim, rank, directions) in zip(self.rows, diagnostics, strict=True):
-            if rows is None:
-                residual = 0.0
-            else:
-                r = rows.f - rows.J @ u_all
-                residual = math.sqrt(float(r @ r))
+        for k, (dim, rank, directions) in enumerate(diagnostics):
+            residual = math.sqrt(math.fsum(squares[offsets[k] : offsets[k + 1]]))
             levels.append(LevelDiagnostics(dim, rank, residual, directions))
         return EngineResult(
             tau=tau,
             levels=tuple(levels),
             transitioning=self.transitioning,
             dropped=self.dropped,
-            subsets_evaluated=batch.size,
+            subsets_evaluated=leaves,
             approximated=self.approximated,
         )
+
+    # -- every level at once -------------------------------------------------------------------
+    def _fused(self) -> EngineResult | None:
+        """The whole hierarchy in one factorisation, or None when its conditions fail.
+
+        When every level above the lowest takes rows independent of each other and of the levels
+        above (certified below), the lexicographic optimum satisfies them all, and it is the
+        least-norm u meeting them: ``u = J̃ᵀ G⁻¹ f̂`` over their stacked rows, ``G = J̃ J̃ᵀ``. The
+        Cholesky factor of the stacked G holds every level's projected Gram matrix
+        ``M_k M_kᵀ = L_kk L_kkᵀ`` (Schur complements), so the per-level certificate
+        ``λ_min ≥ 1/‖L_kk⁻¹‖_F²`` reads off ``L⁻¹`` (its diagonal blocks are ``L_kk⁻¹``). G is one
+        matrix for every branch (a branch only switches rows off), so the branches cost one
+        batched factorisation. The lowest level then takes what is left, as a level that uses every
+        free degree of freedom (:func:`_solve_branch`'s second form), or joins the stacked rows.
+        Filtered levels, rank-deficient levels and any failed certificate: None (level by level).
+        """
+        rows = self.rows
+        present = [k for k, r in enumerate(rows) if r is not None]
+        if not present or any(rows[k].singular is not None for k in present):
+            return None
+        n = self.mass.n
+        # Branches: the surplus atoms × every pattern of the exact blocks, all-on last.
+        exact = [(k, span, h) for k in present for span, h in rows[k].exact]
+        if len(self.surplus_h):
+            atoms, atom_w = _ordered_atoms(self.surplus_h)
+        else:
+            atoms, atom_w = np.zeros((1, 0), dtype=bool), np.ones(1)
+        patterns = _subset_masks(len(exact))
+        if exact:
+            weights = np.outer(atom_w, _subset_weights(np.array([h for _, _, h in exact]))).ravel()
+        else:
+            weights = atom_w
+        size = len(weights)
+        if size > self.max_subsets * (1 + len(self.surplus_h)):
+            return None  # (not reached: the plan keeps within the bound)
+        level_masks: dict[int, np.ndarray] = {}
+        for g, (k, span, _) in enumerate(exact):
+            mask = level_masks.setdefault(k, np.ones((size, rows[k].J.shape[0])))
+            mask[:, span] = np.tile(patterns[:, g], len(atoms))[:, None]
+        for k in present:
+            for span, index in rows[k].surplus:
+                mask = level_masks.setdefault(k, np.ones((size, rows[k].J.shape[0])))
+                mask[:, span] = np.repeat(atoms[:, index], len(patterns))[:, None]
+        last = present[-1]
+        top = present[:-1]
+        on_top = sum(
+            (level_masks[k].sum(axis=1) if k in level_masks else rows[k].J.shape[0]) for k in top
+        )
+        on_last = level_masks[last].sum(axis=1) if last in level_masks else rows[last].J.shape[0]
+        free_after_top = n - np.asarray(on_top, dtype=float) * np.ones(size)
+        if np.all(on_last > free_after_top):
+            tall = True
+        elif np.all(free_after_top - on_last >= 0):
+            tall, top = False, present
+        else:
+            return None
+        diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = [
+            (0, 0, ()) for _ in rows
+        ]
+        u = np.zeros((size, n))
+        P: np.ndarray | None = None
+        if top:
+            top_rows = slice(self.offsets[top[0]], self.offsets[top[-1] + 1])  # contiguous
+            J, f = self.J_all[top_rows], self.f_all[top_rows]
+            spans, start = [], 0
+            for k in top:
+                spans.append(slice(start, start + rows[k].J.shape[0]))
+                start = spans[-1].stop
+            masked = any(k in level_masks for k in top)
+            G0 = J @ J.T
+            if not masked:  # one branch pattern for the top rows
+                L_inv = _certified_blocks(G0, [rows[k].norms2.sum() for k in top], spans, self)
+                if L_inv is None:
+                    return None
+                W = L_inv @ J
+                u[:] = W.T @ (L_inv @ f)
+                if tall:
+                    P = _eye(n) - W.T @ W  # (n, n): the same in every branch
+            else:
+                mask = np.hstack(
+                    [level_masks.get(k, np.ones((size, rows[k].J.shape[0]))) for k in top]
+                )
+                scales = [
+                    (level_masks[k] @ rows[k].norms2) if k in level_masks
+                    else np.full(size, rows[k].norms2.sum())
+                    for k in top
+                ]  # fmt: skip
+                c = np.concatenate(
+                    [np.repeat(np.where(sc > 0, sc, 1.0)[:, None], sp.stop - sp.start, axis=1)
+                     for sc, sp in zip(scales, spans, strict=True)], axis=1,
+                )  # fmt: skip
+                G = G0 * (mask[:, :, None] * mask[:, None, :])
+                G[:, np.arange(start), np.arange(start)] += c * (1.0 - mask)
+                try:
+                    L = np.linalg.cholesky(G)
+                except np.linalg.LinAlgError:
+                    return None
+                L_inv = _lower_triangular_inverses(L)
+                for scale, span in zip(scales, spans, strict=True):
+                    block = L_inv[:, span, span]
+                    norms2 = np.einsum("bij,bij->b", block, block)
+                    if not np.all(norms2 * (self.rank_rtol * scale) < 1.0):
+                        return None
+                W = L_inv @ (J[None] * mask[:, :, None])
+                u = (W.transpose(0, 2, 1) @ (L_inv @ (f * mask)[:, :, None]))[:, :, 0]
+                if tall:
+                    P = _eye(n) - W.transpose(0, 2, 1) @ W
+            for k in top:
+                m_k = rows[k].J.shape[0]
+                diagnostics[k] = (m_k, m_k, ())
+        if tall:
+            level = rows[last]
+            mask = level_masks.get(last)
+            if size == 1 and mask is None:  # one branch: 2-D arrays, LAPACK directly
+                P1 = None if P is None else (P if P.ndim == 2 else P[0])
+                du, _, _ = _solve_branch(
+                    level.J, level.f, float(level.norms2.sum()), u[0], P1, n, self.rank_rtol, True
+                )
+                if du is None:
+                    return None
+                u = u + du
+            else:
+                scale = np.full(size, level.norms2.sum()) if mask is None else mask @ level.norms2
+                M = (
+                    level.J @ P
+                    if P is not None
+                    else np.broadcast_to(level.J, (size, *level.J.shape))
+                )
+                if M.ndim == 2:
+                    M = np.broadcast_to(M, (size, *M.shape))
+                d = level.f - u @ level.J.T
+                if mask is not None:
+                    M = M * mask[:, :, None]
+                    d = d * mask
+                H = M.transpose(0, 2, 1) @ M
+                if P is not None:
+                    H = H + np.where(scale > 0, scale, 1.0)[:, None, None] * (_eye(n) - P)
+                ok, R_inv = _certified_factor_inverses(H, self.rank_rtol * scale)
+                if not ok.all():
+                    return None
+                rhs = M.transpose(0, 2, 1) @ d[:, :, None]
+                u = u + (R_inv.transpose(0, 2, 1) @ (R_inv @ rhs))[:, :, 0]
+            diagnostics[last] = (level.J.shape[0], int(free_after_top[-1]), ())
+        return self._result(weights @ u, u[-1], diagnostics, size)
 
     # -- one level ------------------------------------------------------------------------------
     def _level(
@@ -742,17 +913,19 @@ def _solve_branch(
     P: np.ndarray | None,
     free: int,
     rank_rtol: float,
+    tall_only: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """One level in one branch, 2-D: the level's on rows J̃ (m, n) and f̂ (m,), tr = ``scale``,
     the branch's u (n,) and P (n, n) (None: I) with ``free`` degrees of freedom. Returns Δu, the
     new P and the level's rank, by the same three forms as the batch, the inverses by a Cholesky
-    factor ``G = R Rᵀ`` (``G⁻¹ = R⁻ᵀ R⁻¹``; certificate ``λ_min(G) ≥ 1/‖R⁻¹‖_F²``)."""
+    factor ``G = R Rᵀ`` (``G⁻¹ = R⁻ᵀ R⁻¹``; certificate ``λ_min(G) ≥ 1/‖R⁻¹‖_F²``).
+    ``tall_only`` asks for the second form only: (None, None, 0) if it is not certified."""
     n = J.shape[1]
     m = J.shape[0]
     M = J if P is None else J @ P
     d = f - J @ u
     threshold = rank_rtol * scale
-    if m <= free:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d, ΔP = Mᵀ G⁻¹ M
+    if m <= free and not tall_only:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d
         R_inv = _certified_factor_inverse(M @ M.T, threshold)
         if R_inv is not None:
             W = R_inv @ M
@@ -765,6 +938,8 @@ def _solve_branch(
         R_inv = _certified_factor_inverse(H, threshold)
         if R_inv is not None:
             return R_inv.T @ (R_inv @ (M.T @ d)), np.zeros((n, n)), free
+        if tall_only:
+            return None, None, 0  # type: ignore[return-value]
     # Rank not certain: the reference's truncated eigendecomposition.
     sigma, U = np.linalg.eigh(M @ M.T)
     kept = sigma > threshold
@@ -794,6 +969,21 @@ def _certified_factor_inverse(G: np.ndarray, threshold: float) -> np.ndarray | N
     flat = R_inv.ravel()
     norm2 = float(flat @ flat)
     return R_inv if norm2 * threshold < 1.0 and math.isfinite(norm2) else None
+
+
+def _certified_blocks(
+    G: np.ndarray, scales: list[float], spans: list[slice], solver: _Solver
+) -> np.ndarray | None:
+    """L⁻¹ of the Cholesky factor of one SPD matrix G when every diagonal block k (rows
+    ``spans[k]``) certainly has all eigenvalues above ``rank_rtol · scales[k]``, else None."""
+    _, L_inv = cholesky_and_inverse(G)
+    if L_inv is None:
+        return None
+    for scale, span in zip(scales, spans, strict=True):
+        block = L_inv[span, span].ravel()
+        if not float(block @ block) * (solver.rank_rtol * float(scale)) < 1.0:
+            return None
+    return L_inv
 
 
 def _certified_factor_inverses(
