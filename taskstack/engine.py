@@ -775,16 +775,17 @@ class _Solver:
                 dP[good] = np.eye(n) if batch.P is None else batch.P[good]
                 rank[good] = batch.free[good]
                 todo[good] = False
-        # Everything else: the truncated eigendecomposition of the reference.
-        for b in np.flatnonzero(todo):
-            G = M[b] @ Mt[b]
-            sigma, U = np.linalg.eigh(G)
-            kept = sigma > threshold[b]
-            Lam = (U[:, kept] / sigma[kept]) @ U[:, kept].T
-            K = Mt[b] @ Lam
-            du[b] = K @ d[b]
-            dP[b] = K @ M[b]
-            rank[b] = int(np.count_nonzero(kept))
+        # Everything else: the truncated eigendecomposition of the reference, batched.
+        if todo.any():
+            idx = np.flatnonzero(todo)
+            M_idx = M[idx]
+            sigma, U = np.linalg.eigh(M_idx @ Mt[idx])
+            kept = sigma > threshold[idx, None]
+            inv_sigma = np.where(kept, 1.0 / np.where(kept, sigma, 1.0), 0.0)
+            K = Mt[idx] @ ((U * inv_sigma[:, None, :]) @ U.transpose(0, 2, 1))
+            du[idx] = (K @ d[idx][:, :, None])[:, :, 0]
+            dP[idx] = K @ M_idx
+            rank[idx] = kept.sum(axis=1)
         batch.u = batch.u + du
         batch.P = (np.eye(n) - dP) if batch.P is None else batch.P - dP
         batch.free = batch.free - rank
@@ -852,15 +853,60 @@ class _Solver:
         n = self.mass.n
         G = M @ M.transpose(0, 2, 1)
         sigmas, Us = np.linalg.eigh(G)
+        kept_all = sigmas > threshold[:, None]
+        h_all = np.where(kept_all, singular.activation(sigmas), 0.0)
+        fading_any = ((h_all > 0.0) & (h_all < 1.0)).any(axis=1)  # (B,)
+        # Children in chunks (order is free: the torque is their weighted sum): first every branch
+        # with no fading direction (one child each, one batched pass), then each other branch's
+        # children (one batched pass per branch over its on/off patterns).
+        parents: list[np.ndarray] = []
+        weights_out: list[np.ndarray] = []
+        du_out: list[np.ndarray] = []
+        dP_out: list[np.ndarray] = []
+        rank_out: list[np.ndarray] = []
+        all_on_child = -1
+        count = 0
+
+        def add(members: np.ndarray, w: np.ndarray, on: np.ndarray, U: np.ndarray,
+                sigma: np.ndarray) -> None:  # fmt: skip
+            """Children of ``members`` (one per row): directions ``on`` (c, r) of U (c, m, r)."""
+            nonlocal count
+            inv_sigma = np.where(on, 1.0 / np.where(on, sigma, 1.0), 0.0)
+            Lam = (U * inv_sigma[:, None, :]) @ U.transpose(0, 2, 1)
+            K = M[members].transpose(0, 2, 1) @ Lam
+            parents.append(members)
+            weights_out.append(w)
+            du_out.append((K @ d[members][:, :, None])[:, :, 0])
+            dP_out.append(K @ M[members])
+            rank_out.append(on.sum(axis=1))
+            count += len(members)
+
+        plain = np.flatnonzero(~fading_any)
+        if len(plain):
+            add(plain, np.ones(len(plain)), h_all[plain] == 1.0, Us[plain], sigmas[plain])
+            if not fading_any[batch.all_on]:
+                all_on_child = int(np.searchsorted(plain, batch.all_on))
         capacity_total = self.max_subsets / (batch.size * 2**exact_later)
-        children: list[tuple[int, float, np.ndarray, np.ndarray, int]] = []
-        result: tuple[int, int, tuple[tuple[float, float], ...]] = (0, 0, ())
-        all_on_child = 0
-        for b in range(batch.size):
-            sigma, U = sigmas[b], Us[b]
-            kept = sigma > threshold[b]
-            sigma, U = sigma[kept], U[:, kept]
-            h = singular.activation(sigma)
+        room = max(0, math.floor(math.log2(max(capacity_total, 1.0))))
+        members: list[np.ndarray] = []
+        member_weights: list[np.ndarray] = []
+        member_on: list[np.ndarray] = []
+        fading = (h_all > 0.0) & (h_all < 1.0)
+        single = np.flatnonzero(fading.sum(axis=1) == 1)  # one fading direction: two children
+        if len(single):
+            h_one = h_all[single][fading[single]]  # (s,) the fading direction's h
+            full = h_all[single] == 1.0
+            on = np.stack([full, full | fading[single]], axis=1).reshape(-1, h_all.shape[1])
+            position = np.flatnonzero(single == batch.all_on)
+            if len(position):  # the all-on child: the second of its branch
+                all_on_child = count + 2 * int(position[0]) + 1
+            members.append(np.repeat(single, 2))
+            member_weights.append(np.stack([1.0 - h_one, h_one], axis=1).ravel())
+            member_on.append(on)
+        several = fading.sum(axis=1) > 1
+        for b in np.flatnonzero(several):
+            b = int(b)
+            sigma, h = sigmas[b], h_all[b]
             groups: list[list[int]] = []
             for i in np.flatnonzero((h > 0.0) & (h < 1.0)):
                 if groups and sigma[i] - sigma[groups[-1][-1]] <= (
@@ -870,7 +916,6 @@ class _Solver:
                 else:
                     groups.append([int(i)])
             h_groups = np.array([float(np.mean(h[g])) for g in groups])
-            room = max(0, math.floor(math.log2(max(capacity_total, 1.0))))
             independent = min(len(groups), room)
             patterns = _subset_masks(independent)
             weights = _subset_weights(h_groups[:independent])
@@ -881,26 +926,35 @@ class _Solver:
                     [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]
                 )
                 weights = np.outer(weights, tail_w).ravel()
-            Mt = M[b].T
-            for pattern, weight in zip(patterns, weights, strict=True):
-                on = h == 1.0
-                for group, group_on in zip(groups, pattern, strict=True):
-                    on[group] = group_on
-                Lam = (U[:, on] / sigma[on]) @ U[:, on].T
-                K = Mt @ Lam
-                children.append((b, float(weight), K @ d[b], K @ M[b], int(np.count_nonzero(on))))
-            if b == batch.all_on:
-                all_on_child = len(children) - 1
-                directions = tuple(zip(sigma.tolist(), h.tolist(), strict=True))
-                result = (int(m_on[b]), int(np.count_nonzero(h > 0.0)), directions)
-        parents = np.array([c[0] for c in children])
-        P = np.broadcast_to(np.eye(n), (batch.size, n, n)) if batch.P is None else batch.P
-        batch.u = batch.u[parents] + np.array([c[2] for c in children])
-        batch.P = P[parents] - np.array([c[3] for c in children])
-        batch.w = batch.w[parents] * np.array([c[1] for c in children])
-        batch.free = batch.free[parents] - np.array([c[4] for c in children])
-        batch.surplus_on = batch.surplus_on[parents]
-        batch.blocks_on = batch.blocks_on[parents]
+            on = np.repeat((h == 1.0)[None, :], len(patterns), axis=0)
+            for g, group in enumerate(groups):
+                on[:, group] = patterns[:, g : g + 1]
+            if b == batch.all_on:  # the all-on pattern is last
+                all_on_child = count + sum(len(x) for x in members) + len(patterns) - 1
+            members.append(np.full(len(patterns), b))
+            member_weights.append(weights)
+            member_on.append(on)
+        if members:  # every fading branch's children in one batched pass
+            index = np.concatenate(members)
+            add(
+                index,
+                np.concatenate(member_weights),
+                np.vstack(member_on),
+                Us[index],
+                sigmas[index],
+            )
+        a = batch.all_on
+        kept = kept_all[a]
+        directions = tuple(zip(sigmas[a][kept].tolist(), h_all[a][kept].tolist(), strict=True))
+        result = (int(m_on[a]), int(np.count_nonzero(h_all[a][kept] > 0.0)), directions)
+        index = np.concatenate(parents)
+        P = np.broadcast_to(_eye(n), (batch.size, n, n)) if batch.P is None else batch.P
+        batch.u = batch.u[index] + np.concatenate(du_out)
+        batch.P = P[index] - np.concatenate(dP_out)
+        batch.w = batch.w[index] * np.concatenate(weights_out)
+        batch.free = batch.free[index] - np.concatenate(rank_out)
+        batch.surplus_on = batch.surplus_on[index]
+        batch.blocks_on = batch.blocks_on[index]
         batch.all_on = all_on_child
         return result
 
