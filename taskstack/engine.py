@@ -45,6 +45,12 @@ How it is computed
       directions. Each level is one stacked numpy pass over the batch; blocks that are off in a
       branch have their rows zeroed (regularised on the diagonal), so every branch has the same
       shapes. The torque is the weighted sum of the leaves: ``τ = L Σ_b w_b u_b``.
+    * **One factorisation when every level is full rank.** If each level above the lowest has
+      rows independent of each other and of the levels above, the hierarchy meets them all and its
+      solution is the least-norm one over their stacked rows; the stacked Gram matrix is the same
+      in every branch (a branch only switches rows off) and its Cholesky factor holds each level's
+      projected Gram matrix as a diagonal block, so one factorisation certifies and solves every
+      level at once (:meth:`_Solver._fused`); the lowest level then takes what is left.
     * **Cholesky-class inverses where the rank is certain, eigendecomposition only where it is
       not.** A level whose rows are independent in the free space is inverted through its Gram
       matrix; a level that takes every remaining degree of freedom (a posture level) through the
@@ -103,6 +109,8 @@ DEFAULT_MAX_SUBSETS = 256
 SIGMA_GROUPING_RTOL = 1e-6
 #: Up to this many branches a level is solved branch by branch (2-D arrays), beyond it as a batch.
 SMALL_BATCH = 4
+#: Up to this many matrices, factorisations go to LAPACK one by one rather than batched.
+LAPACK_BATCH = 16
 
 
 @dataclass(frozen=True)
@@ -585,6 +593,8 @@ class _Solver:
         if not present or any(rows[k].singular is not None for k in present):
             return None
         n = self.mass.n
+        if sum(rows[k].J.shape[0] for k in present[:-1]) > n:
+            return None  # the all-on branch's upper levels cannot all be full rank
         # Branches: the surplus atoms × every pattern of the exact blocks, all-on last.
         exact = [(k, span, h) for k in present for span, h in rows[k].exact]
         if len(self.surplus_h):
@@ -657,11 +667,15 @@ class _Solver:
                 )  # fmt: skip
                 G = G0 * (mask[:, :, None] * mask[:, None, :])
                 G[:, np.arange(start), np.arange(start)] += c * (1.0 - mask)
-                try:
-                    L = np.linalg.cholesky(G)
-                except np.linalg.LinAlgError:
-                    return None
-                L_inv = _lower_triangular_inverses(L)
+                if size <= LAPACK_BATCH:
+                    factors = [cholesky_and_inverse(G[b])[1] for b in range(size)]
+                    if any(x is None for x in factors):
+                        return None
+                    L_inv = np.array(factors)
+                else:
+                    ok, L_inv = _batched_factor_inverses(G)
+                    if not ok.all():
+                        return None
                 for scale, span in zip(scales, spans, strict=True):
                     block = L_inv[:, span, span]
                     norms2 = np.einsum("bij,bij->b", block, block)
@@ -1046,21 +1060,45 @@ def _certified_factor_inverses(
     """Batched :func:`_certified_factor_inverse`: for SPD matrices G (b, k, k), R⁻¹ of their
     Cholesky factors (b, k, k) and, per matrix, whether every eigenvalue is certainly above
     ``threshold`` (b,). A matrix that is not positive definite fails."""
-    try:
-        R = np.linalg.cholesky(G)
-        ok = np.ones(len(G), dtype=bool)
-    except np.linalg.LinAlgError:  # some member is not positive definite: factor one by one
-        R = np.zeros_like(G)
+    if len(G) <= LAPACK_BATCH:  # few matrices: LAPACK per matrix beats numpy's batched calls
+        R_inv = np.empty_like(G)
         ok = np.zeros(len(G), dtype=bool)
         for b in range(len(G)):
-            factor, _ = cholesky_and_inverse(G[b])
-            if factor is not None:
-                R[b], ok[b] = factor, True
+            _, inverse = cholesky_and_inverse(G[b])
+            if inverse is not None:
+                R_inv[b], ok[b] = inverse, True
             else:
-                R[b] = np.eye(G.shape[1])
-    R_inv = _lower_triangular_inverses(R)
+                R_inv[b] = np.eye(G.shape[1])
+    else:
+        ok, R_inv = _batched_factor_inverses(G)
     norms2 = np.einsum("bij,bij->b", R_inv, R_inv)
     return ok & np.isfinite(norms2) & (norms2 * threshold < 1.0), R_inv
+
+
+def _batched_factor_inverses(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(positive definite (b,), R⁻¹ (b, k, k)) of the Cholesky factors of G (b, k, k)."""
+    ok, R = _batched_cholesky(G)
+    return ok, _lower_triangular_inverses(R)
+
+
+def _batched_cholesky(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cholesky factors of G (b, k, k), column by column vectorised over the batch, and which
+    matrices are positive definite (b,): a failing matrix does not stop the others (numpy's batched
+    cholesky raises for the whole batch); its factor is left with ones on the diagonal."""
+    size, k, _ = G.shape
+    L = np.zeros_like(G)
+    ok = np.ones(size, dtype=bool)
+    for j in range(k):
+        row = L[:, j, :j]  # (b, j)
+        pivot = G[:, j, j] - np.einsum("bi,bi->b", row, row)
+        good = pivot > 0.0
+        ok &= good
+        diagonal = np.sqrt(np.where(good, pivot, 1.0))
+        L[:, j, j] = diagonal
+        if j + 1 < k:
+            below = G[:, j + 1 :, j] - (L[:, j + 1 :, :j] @ row[:, :, None])[:, :, 0]
+            L[:, j + 1 :, j] = below / diagonal[:, None]
+    return ok, L
 
 
 def _lower_triangular_inverses(R: np.ndarray) -> np.ndarray:
