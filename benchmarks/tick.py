@@ -1451,12 +1451,16 @@ def run_all(mode: Mode, echo: Callable[[str], None] = print) -> Report:
     return report
 
 
-WHY_PLACEHOLDER = (
-    "## Why (to be written)\n\n"
-    "> **Placeholder — to be written.** Why the figures are what they are: where the time of a tick "
-    "goes (dynamics, task evaluation, engine), why each target is met or not, and what would change "
-    "that.\n"
-)
+#: The hand-written analysis of the figures (why each target is met or not), placed after the
+#: targets in the docs page; it names the run it was written against.
+WHY_FILE = Path(__file__).with_name("why.md")
+
+
+def why_section() -> str:
+    """The analysis section of the docs page (``benchmarks/why.md``)."""
+    if WHY_FILE.is_file():
+        return WHY_FILE.read_text(encoding="utf-8").rstrip() + "\n"
+    return "## Why\n\n(no analysis: benchmarks/why.md is missing)\n"
 
 
 def markdown(report: Report, command: str) -> str:
@@ -1476,7 +1480,7 @@ def markdown(report: Report, command: str) -> str:
         "",
         table_targets(targets(report)).markdown().split("\n", 2)[2],
         "",
-        WHY_PLACEHOLDER,
+        why_section(),
         "## Figures",
         "",
     ]

@@ -934,7 +934,8 @@ class _Solver:
             patterns = _subset_masks(independent)
             weights = _subset_weights(h_groups[:independent])
             if independent < len(groups):  # surplus directions: the ordered coupling
-                self.approximated += len(groups) - independent
+                if len(groups) - independent > 1:  # one alone is coupled with nothing: exact
+                    self.approximated += len(groups) - independent
                 tail, tail_w = _ordered_atoms(h_groups[independent:])
                 patterns = np.hstack(
                     [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]

@@ -51,6 +51,6 @@ def test_short_run_prints_every_section_and_writes_the_docs(tmp_path, capsys):
         "closed loop, ramped_lock on MuJoCo, 500 Hz",
     ):
         assert f"| {row}" in text, row
-    assert "## Why (to be written)" in text
+    assert "## Why" in text and "(no analysis" not in text  # benchmarks/why.md, included
     for header in SECTIONS[:-1]:
         assert f"### {header}" in text, header

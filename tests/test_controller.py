@@ -199,3 +199,27 @@ def test_fast_engine_equals_reference_through_every_scenario(name):
     assert compared > 100 and worst <= 1e-9, (name, worst)
     if name not in ("pose_step", "paper_6_1_potential_field"):  # nothing in transition
         assert transitions > 0, f"{name}: no tick in transition was compared"
+
+
+def test_work_bound_in_closed_loop_is_continuous_and_reported():
+    """The arm6 collision scenario with a tiny work bound: transitions beyond it are combined by
+    the ordered coupling; the torque stays as smooth as the exact run's and the run says so."""
+    from taskstack.metrics import summarize
+
+    spec = registry().scenarios.get_obj("collision")
+    robot = load(spec.robot)
+    results = {}
+    for bound in (4, 4096):
+        dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+        q0 = np.array(robot.home_q if spec.start is None else spec.start(robot), dtype=float)
+        stack = spec.build(ScenarioContext(robot, dynamics.model, q0, dynamics))
+        controller = Controller(robot, stack, dynamics=dynamics, max_subsets=bound)
+        sim = registry().simulators.get_obj("integrator")(robot, dt=spec.control_period)
+        log = run(controller, sim, spec.duration, control_period=spec.control_period, q0=q0)
+        results[bound] = (log, summarize(log, controller.model))
+    bounded, exact = results[4][1], results[4096][1]
+    assert exact.approximated_ticks == 0 and bounded.approximated_ticks > 0
+    assert bounded.max_subsets_evaluated < exact.max_subsets_evaluated
+    assert bounded.max_torque_step <= 1.5 * exact.max_torque_step
+    log = results[4][0]
+    assert log.approximated.shape == log.time.shape and log.approximated.max() > 0

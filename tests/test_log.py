@@ -27,6 +27,8 @@ def _log() -> RunLog:
         x={"pose:tool0": rng.normal(size=(5, 3))},
         x_desired={"pose:tool0": rng.normal(size=(5, 3))},
         x_units={"pose:tool0": ("m", "m", "m")},
+        subsets=np.array([1, 1, 4, 12, 1]),
+        approximated=np.array([0, 0, 0, 2, 0]),
     )
 
 
@@ -38,6 +40,8 @@ def test_npz_round_trip(tmp_path):
     assert back.joint_names == ("a", "b") and back.task_names == ("pose:tool0", "late")
     assert back.levels == log.levels and back.x_units == log.x_units
     np.testing.assert_array_equal(back.activation["late"], log.activation["late"])  # NaN kept
+    np.testing.assert_array_equal(back.subsets, log.subsets)  # the engine's work per tick
+    np.testing.assert_array_equal(back.approximated, log.approximated)
     for kind in ("error", "x", "x_desired"):
         np.testing.assert_array_equal(
             getattr(back, kind)["pose:tool0"], getattr(log, kind)["pose:tool0"]
