@@ -67,9 +67,10 @@ uniform draw — the ordered form of spec §3, ``Σ_k (h_(k) − h_(k+1)) τ*(F 
 of one extra leaf per surplus block. Any such coupling keeps τ continuous in every h and exact at
 the vertices of the h-cube (there the draw is deterministic); the choice of which blocks are exact is
 kept by a :class:`TransitionPlan` for as long as a block is in transition, so that it never changes
-while it would matter. Fading directions of a filtered level share what is left of the bound in each
-branch; beyond it the surplus directions of that branch are coupled the same way. Every result says
-how many items were approximated (``EngineResult.approximated``).
+while it would matter. A filtered level combines up to ``DIRECTIONS_EXACT`` fading directions per
+branch exactly, the rest of that branch's by the same ordered coupling (fewer only when the branches
+exceed ``EMERGENCY_FACTOR × max_subsets``). Every result says how many items were approximated
+(``EngineResult.approximated``).
 """
 
 from __future__ import annotations
@@ -107,6 +108,13 @@ DEFAULT_MAX_SUBSETS = 256
 #: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
 #: (their eigenspace does not depend on the basis eigh picks inside it).
 SIGMA_GROUPING_RTOL = 1e-6
+#: Fading directions of a filtered level combined exactly in each branch (the rest: the ordered
+#: coupling). With at most one more fading at once — every level of a robot arm with ≤ 5 fading
+#: directions — the coupling never changes while a direction fades, so the torque is continuous.
+DIRECTIONS_EXACT = 4
+#: When that would make more than EMERGENCY_FACTOR × max_subsets leaves, the directions get only
+#: the room the bound leaves (the coupling may then change with the number of branches).
+EMERGENCY_FACTOR = 16
 #: Up to this many branches a level is solved branch by branch (2-D arrays), beyond it as a batch.
 SMALL_BATCH = 4
 #: Up to this many matrices, factorisations go to LAPACK one by one rather than batched.
@@ -900,8 +908,13 @@ class _Solver:
             add(plain, np.ones(len(plain)), h_all[plain] == 1.0, Us[plain], sigmas[plain])
             if not fading_any[batch.all_on]:
                 all_on_child = int(np.searchsorted(plain, batch.all_on))
-        capacity_total = self.max_subsets / (batch.size * 2**exact_later)
-        room = max(0, math.floor(math.log2(max(capacity_total, 1.0))))
+        # Fading directions combined exactly per branch: a fixed number, so that the choice does
+        # not change when another task's transition changes the number of branches; fewer only
+        # when even that would exceed EMERGENCY_FACTOR × max_subsets leaves.
+        branches = batch.size * 2**exact_later
+        room = DIRECTIONS_EXACT
+        if branches * 2**room > EMERGENCY_FACTOR * self.max_subsets:
+            room = max(0, math.floor(math.log2(max(self.max_subsets / branches, 1.0))))
         members: list[np.ndarray] = []
         member_weights: list[np.ndarray] = []
         member_on: list[np.ndarray] = []

@@ -262,3 +262,37 @@ def test_plan_roles_stick_while_in_transition():
         TransitionPlan(0)
     with pytest.raises(ValueRangeError, match="max_subsets must be an int"):
         TransitionPlan(2.5)  # type: ignore[arg-type]
+
+
+def test_fading_directions_keep_their_coupling_when_a_block_above_starts_fading():
+    """Three fading directions of a filtered level, a block above entering transition: the
+    directions are combined the same way before and after (a fixed number per branch), so the
+    torque is continuous as the block's h leaves 0."""
+    rng = np.random.default_rng(11)
+    n = 6
+    A = random_spd(rng, n)
+    L = np.linalg.cholesky(A)
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    sigma = np.array([0.012, 0.015, 0.018])
+    J = (U[:3].T * np.sqrt(sigma)).T @ L.T  # J A⁻¹ Jᵀ = diag(σ): three directions in the band
+    band = SingularFilter(sigma_high=0.02, sigma_low=0.01)
+    above = rng.normal(size=(1, n)) * 1e-3  # a weak row: barely changes the directions below
+
+    def tau(h: float, max_subsets: int) -> np.ndarray:
+        levels = [
+            [Block(above, np.ones(1), h, "above")],
+            FilteredLevel([Block(J, rng_f)], band),
+            [Block(np.eye(n), np.zeros(n))],
+        ]
+        return solve(A, levels, max_subsets=max_subsets).tau
+
+    rng_f = np.array([1.0, -2.0, 0.5])
+    for bound in (2, 4, 256):  # tight bounds included: the directions' room does not depend on it
+        at_zero, just_in = tau(0.0, bound), tau(1e-9, bound)
+        assert np.abs(just_in - at_zero).max() <= 1e-6 * max(1.0, np.abs(at_zero).max())
+        reference = engine_reference.solve(
+            A,
+            [[Block(above, np.ones(1), 1e-9)], FilteredLevel([Block(J, rng_f)], band),
+             [Block(np.eye(n), np.zeros(n))]],
+        ).tau  # fmt: skip
+        assert relative(just_in, reference) <= 1e-6
