@@ -603,6 +603,8 @@ class _Solver:
         n = self.mass.n
         if sum(rows[k].J.shape[0] for k in present[:-1]) > n:
             return None  # the all-on branch's upper levels cannot all be full rank
+        if not len(self.surplus_h) and not any(rows[k].exact for k in present):
+            return self._fused_plain(present)
         # Branches: the surplus atoms × every pattern of the exact blocks, all-on last.
         exact = [(k, span, h) for k in present for span, h in rows[k].exact]
         if len(self.surplus_h):
@@ -730,6 +732,44 @@ class _Solver:
                 u = u + (R_inv.transpose(0, 2, 1) @ (R_inv @ rhs))[:, :, 0]
             diagnostics[last] = (level.J.shape[0], int(free_after_top[-1]), ())
         return self._result(weights @ u, u[-1], diagnostics, size)
+
+    def _fused_plain(self, present: list[int]) -> EngineResult | None:
+        """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only."""
+        rows, n = self.rows, self.mass.n
+        last, top = present[-1], present[:-1]
+        m_top = self.offsets[last] - self.offsets[0]  # rows above the lowest level (contiguous)
+        m_last = rows[last].J.shape[0]
+        tall = m_last > n - m_top
+        if not tall:
+            top = present
+            m_top += m_last
+        diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = [
+            (0, 0, ()) for _ in rows
+        ]
+        u = np.zeros(n)
+        P = None
+        if top:
+            J, f = self.J_all[:m_top], self.f_all[:m_top]  # levels before ``present[0]`` are empty
+            spans = [slice(self.offsets[k], self.offsets[k + 1]) for k in top]
+            L_inv = _certified_blocks(J @ J.T, [rows[k].norms2.sum() for k in top], spans, self)
+            if L_inv is None:
+                return None
+            W = L_inv @ J
+            u = W.T @ (L_inv @ f)
+            if tall:
+                P = _eye(n) - W.T @ W
+            for k in top:
+                diagnostics[k] = (rows[k].J.shape[0], rows[k].J.shape[0], ())
+        if tall:
+            level = rows[last]
+            du, _, _ = _solve_branch(
+                level.J, level.f, float(level.norms2.sum()), u, P, n, self.rank_rtol, True
+            )
+            if du is None:
+                return None
+            u = u + du
+            diagnostics[last] = (m_last, n - m_top, ())
+        return self._result(u, u, diagnostics, 1)
 
     # -- one level ------------------------------------------------------------------------------
     def _level(

@@ -86,12 +86,16 @@ def run(
             levels.setdefault(name, task.level)
             if task.x_units:
                 units.setdefault(name, task.x_units)
-            activation.setdefault(name, np.full(ticks, np.nan))[k] = task.activation
+            if name not in activation:  # a column per task, allocated once (not per tick)
+                activation[name] = np.full(ticks, np.nan)
+            activation[name][k] = task.activation
             for kind, values in per_task.items():
                 value = getattr(task, kind)
                 if value is None:
                     continue
-                column = values.setdefault(name, np.full((ticks, len(value)), np.nan))
+                column = values.get(name)
+                if column is None:
+                    column = values[name] = np.full((ticks, len(value)), np.nan)
                 if column.shape[1] != len(value):
                     raise TaskError(
                         f"task name {name!r} was used by tasks of different {kind} sizes "

@@ -7,6 +7,7 @@ feed-forward, or for a constant target, ẋ_d = ẍ_d = 0 and this is the paper'
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -61,6 +62,8 @@ class Tracking:
         self.feedforward = bool(feedforward)
         self._dim = dim
         self._value_shape = value_shape
+        self._zero = np.zeros(dim)
+        self._zero.setflags(write=False)
         self._label = label
         self._check = check
         self.set_target(target)
@@ -103,7 +106,15 @@ class Tracking:
         return self.kp * error + self.kv * (sample.velocity - velocity) + sample.acceleration
 
     def _value(self, value: object) -> np.ndarray:
-        array = as_array(f"{self._label} target", value, self._value_shape)
+        if (
+            type(value) is np.ndarray
+            and value.dtype == np.float64
+            and value.shape == self._value_shape
+            and math.isfinite(float(value.sum()))
+        ):
+            array = value  # a reference's fresh sample: no conversion
+        else:
+            array = as_array(f"{self._label} target", value, self._value_shape)
         if self._check is not None:
             try:
                 self._check(array)
@@ -113,5 +124,12 @@ class Tracking:
 
     def _tangent(self, what: str, value: object) -> np.ndarray:
         if value is None or not self.feedforward:
-            return np.zeros(self._dim)
+            return self._zero
+        if (
+            type(value) is np.ndarray
+            and value.dtype == np.float64
+            and value.shape == (self._dim,)
+            and math.isfinite(float(value.sum()))
+        ):
+            return value
         return as_array(f"{self._label} {what}", value, (self._dim,))
