@@ -16,7 +16,7 @@ Conventions, used everywhere in taskstack:
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Protocol, runtime_checkable
@@ -175,23 +175,38 @@ class DynamicsState:
         dq: np.ndarray,
         mass_matrix: np.ndarray,
         nonlinear: np.ndarray,
-        gravity: np.ndarray,
+        gravity: np.ndarray | Callable[[], np.ndarray],
         frames: dict[int, FrameState],
     ) -> DynamicsState:
         """A state from a backend's fresh arrays, without copies: q, q̇ read-only already (see
         :func:`joint_vector`), A (n, n), b + g and g (n,) float arrays that nothing else references
-        (they are flagged read-only here). A is still checked (symmetric, positive definite)."""
+        (they are flagged read-only here). A is still checked (symmetric, positive definite).
+        ``gravity`` may be a function computing g when first read (then ``bias`` too): the control
+        loop needs only b + g."""
         state = object.__new__(cls)
         setattr_ = object.__setattr__
         setattr_(state, "q", q)
         setattr_(state, "dq", dq)
         setattr_(state, "mass_matrix", frozen(mass_matrix))
-        setattr_(state, "bias", frozen(nonlinear - gravity))
-        setattr_(state, "gravity", frozen(gravity))
+        if callable(gravity):
+            setattr_(state, "_gravity_of", gravity)  # gravity and bias: see __getattr__
+        else:
+            setattr_(state, "bias", frozen(nonlinear - gravity))
+            setattr_(state, "gravity", frozen(gravity))
         setattr_(state, "frames", MappingProxyType(frames))
         setattr_(state, "mass", MassMatrix(mass_matrix, trusted=True))
         setattr_(state, "_nonlinear", frozen(nonlinear))
         return state
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        """``gravity`` and ``bias`` of a state whose backend computes g only on demand."""
+        compute = self.__dict__.get("_gravity_of")
+        if name not in ("gravity", "bias") or compute is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        gravity = read_only(compute())
+        object.__setattr__(self, "gravity", gravity)
+        object.__setattr__(self, "bias", frozen(self.__dict__["_nonlinear"] - gravity))
+        return self.__dict__[name]
 
     @property
     def nonlinear(self) -> np.ndarray:

@@ -5,7 +5,8 @@ Per tick, on one ``MjData`` reused every tick (q̇ = 0 first, for g):
 
 * ``mj_kinematics``, ``mj_comPos``, ``mj_makeM`` (CRB), then ``mj_fullM``: A (``mjData.qM`` is gone
   in MuJoCo 4; the inertia lives in the CSR ``mjData.M``);
-* ``mj_comVel`` and ``mj_rne`` (q̈ = 0) at q̇ = 0: g; again at q̇: b + g (= ``qfrc_bias``);
+* ``mj_comVel`` and ``mj_rne`` (q̈ = 0) at q̇: b + g (= ``qfrc_bias``), one pass; g alone (RNE at
+  q̇ = 0, on a second ``MjData``) only when something reads ``state.gravity`` or ``state.bias``;
 * per frame: ``mj_jacBody`` (world-aligned, at the body origin ``xpos``; rows [linear; angular]) and
   ``mj_jacDot`` at the same point, times q̇: the drift J̇q̇, the classical acceleration at q̈ = 0
   (MuJoCo ≥ 3.3 includes the motion of the point itself, so d/dt(J) is the total derivative).
@@ -40,24 +41,45 @@ def joint_space_terms(
     After the call, ``data`` holds the kinematics, ``cdof_dot`` and ``M`` of (q, q̇), ready for
     ``mj_jac*`` and ``mj_jacDot``. ``q`` and ``dq`` must already be checked, shape (n,).
     """
+    gravity = gravity_torque(model, data, joints, q)
+    mass, nonlinear = mass_and_nonlinear(model, data, joints, q, dq)
+    return mass, nonlinear - gravity, gravity
+
+
+def mass_and_nonlinear(
+    model: mujoco.MjModel, data: mujoco.MjData, joints: JointMap, q: np.ndarray, dq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A (n, n) and b + g (n,) at (q, q̇), robot joint order, in one RNE pass; leaves ``data`` at
+    (q, q̇) with its kinematics, ``cdof_dot`` and ``M``."""
     mj = load_mujoco()
     data.qpos[joints.qpos] = q
     data.qvel[:] = 0.0
+    data.qvel[joints.dof] = dq
     mj.mj_kinematics(model, data)
     mj.mj_comPos(model, data)
     mj.mj_makeM(model, data)
-    mj.mj_comVel(model, data)
-    gravity = np.zeros(model.nv)
-    mj.mj_rne(model, data, 0, gravity)  # q̈ = 0, q̇ = 0: gravity only
-    data.qvel[joints.dof] = dq
     mj.mj_comVel(model, data)
     nonlinear = np.zeros(model.nv)
     mj.mj_rne(model, data, 0, nonlinear)  # q̈ = 0: b + g, MuJoCo's qfrc_bias
     full = np.zeros((model.nv, model.nv))
     mj.mj_fullM(model, data, full)
     dof = joints.dof
-    mass = full[np.ix_(dof, dof)]
-    return mass, nonlinear[dof] - gravity[dof], gravity[dof]
+    return full[np.ix_(dof, dof)], nonlinear[dof]
+
+
+def gravity_torque(
+    model: mujoco.MjModel, data: mujoco.MjData, joints: JointMap, q: np.ndarray
+) -> np.ndarray:
+    """g (n,) at q: RNE at q̇ = 0, q̈ = 0 (overwrites ``data``)."""
+    mj = load_mujoco()
+    data.qpos[joints.qpos] = q
+    data.qvel[:] = 0.0
+    mj.mj_kinematics(model, data)
+    mj.mj_comPos(model, data)
+    mj.mj_comVel(model, data)
+    gravity = np.zeros(model.nv)
+    mj.mj_rne(model, data, 0, gravity)
+    return gravity[joints.dof]
 
 
 class MujocoDynamics:
@@ -71,6 +93,7 @@ class MujocoDynamics:
         self._mj = load_mujoco()
         self._model, tree, self._joints = build_model(robot)
         self._data = self._mj.MjData(self._model)
+        self._scratch = self._mj.MjData(self._model)  # for g, on demand
         self._info = model_info(robot, tree)
         self._body = body_ids(self._mj, self._model, tree, f"robot {robot.name!r}")
         nv = self._model.nv
@@ -93,7 +116,7 @@ class MujocoDynamics:
         q = joint_vector("q", q, n)
         dq = joint_vector("dq", dq, n)
         mj, model, data, dof = self._mj, self._model, self._data, self._joints.dof
-        mass, bias, gravity = joint_space_terms(model, data, self._joints, q, dq)
+        mass, nonlinear = mass_and_nonlinear(model, data, self._joints, q, dq)
         dq_mujoco = data.qvel.copy()
         states = {}
         for frame_id in frames:
@@ -115,4 +138,9 @@ class MujocoDynamics:
                 jacobian_in_world=frozen(jacobian),
                 drift_in_world=frozen(drift),
             )
-        return DynamicsState.from_backend(q, dq, mass, bias + gravity, gravity, states)
+        scratch = self._scratch
+
+        def gravity() -> np.ndarray:  # only when asked: b and g apart are for tests and logs
+            return gravity_torque(model, scratch, self._joints, q)
+
+        return DynamicsState.from_backend(q, dq, mass, nonlinear, gravity, states)
