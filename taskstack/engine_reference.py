@@ -3,27 +3,10 @@
 The records (:class:`~taskstack.engine.Block`, :class:`~taskstack.engine.EngineResult`, ...) are
 those of :mod:`taskstack.engine`, the fast engine the controller uses.
 
-This module works on plain arrays; it knows nothing of robots, frames or time. The mathematics is in
-``docs/idva-spec.md`` (a copy of the project's spec); equation numbers below are the paper's
-(Han and Park 2013).
-
-Inputs
-    ``A``        joint mass matrix, shape (n, n), symmetric positive definite.
-    ``levels``   priority levels, index 0 highest. Each level is a sequence of :class:`Block`, tasks
-                 of equal priority. A block holds a task Jacobian ``J`` (m, n), its *compensated*
-                 command ``f̂ = f* + J A⁻¹ (b + g) − J̇ q̇`` (m,) (spec §1, eq. 4) and an activation
-                 ``h`` in [0, 1].
-
-With f̂ written this way, ``J A⁻¹ τ`` is exactly the acceleration that torque τ gives the task, in f̂
-coordinates; that is what makes every identity below hold.
-
-Ordinary hierarchy ``τ*(S)`` (spec §2, the corrected eq. 12′), for the tasks S fully on::
-
-    τ_0 = 0,  N_0 = I
-    M_k  = J_k N_{k−1}                      J_k: rows of every block of level k in S
-    Λ_k| = pinv(M_k A⁻¹ M_kᵀ)               truncated (see below)
-    τ_k  = τ_{k−1} + M_kᵀ Λ_k| (f̂_k − J_k A⁻¹ τ_{k−1})
-    N_k  = N_{k−1} − A⁻¹ M_kᵀ Λ_k| M_k
+Inputs, records and the mathematics (the corrected eq. 12′, the closed form of IDVA, the spectral
+filter) are those of :mod:`taskstack.engine`'s docstring and ``docs/idva-spec.md``; this module
+computes them the straightforward way: every subset of transitioning blocks solved on its own by the
+(12′) recursion with a null-space projector N and ``eigh`` at every level.
 
 The pseudo-inverse drops eigenvalues ≤ ``rank_rtol · tr(J_k A⁻¹ J_kᵀ)``: directions a level has
 lost to the levels above (numerical rank, not damping; near-singular directions are the business
@@ -34,15 +17,9 @@ allow, and among the torques that do so the one of least ``τᵀ A⁻¹ τ`` is 
 eq. (12) without the coupling term ``− J_k A⁻¹ τ_{k−1}``; ``paper_literal=True`` reproduces that
 printed form for comparison only (no IDVA identity holds for it).
 
-IDVA (spec §3). Blocks with h = 0 are dropped (exactly: τ does not depend on them), blocks with
-h = 1 (the set F) are never branched, and the m transitioning blocks (0 < h < 1, the set M) combine
-by the closed form of the recursion (16)::
-
-    τ = Σ_{P ⊆ M}  Π_{i∈P} h_i · Π_{j∈M∖P} (1 − h_j) · τ*(F ∪ P)
-
-the expectation of the ordinary controller when each transitioning task is on with probability h_i.
-It costs 2^m ordinary solves (``max_transitioning`` guards m). ``method="ordered"`` offers the
-spec's m + 1-solve approximation instead (exact for m ≤ 1 and at the vertices of the h-cube).
+IDVA (spec §3): h = 0 dropped, h = 1 never branched, the m transitioning blocks combined by the
+closed form over all 2^m subsets (``max_transitioning`` guards m; beyond it TooManyTransitionsError);
+``method="ordered"`` the spec's m + 1-solve approximation.
 
 This is the straightforward reference implementation, kept simple on purpose: a fast path must be
 tested against it.
@@ -58,8 +35,16 @@ from typing import Literal
 import numpy as np
 
 from taskstack.activation import SingularFilter
-from taskstack.engine import Block, EngineResult, FilteredLevel, LevelDiagnostics
-from taskstack.errors import NonFiniteError, ShapeError, TooManyTransitionsError, ValueRangeError
+from taskstack.engine import (
+    Block,
+    EngineResult,
+    FilteredLevel,
+    LevelDiagnostics,
+    _check_levels,
+    _fully_on,
+    _same_kind,
+)
+from taskstack.errors import NonFiniteError, TooManyTransitionsError, ValueRangeError
 from taskstack.linalg import MassMatrix
 
 __all__ = ["hierarchy", "solve"]
@@ -164,7 +149,7 @@ def hierarchy(
         mass_matrix,
         [
             _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
-            for level in _check_levels(levels, keep_filters=True)
+            for level in _check_levels(levels)
         ],
         rank_rtol=rank_rtol,
         paper_literal=paper_literal,
@@ -331,35 +316,3 @@ def _check_options(method: object, rank_rtol: object, max_transitioning: object)
         raise ValueRangeError(f"max_transitioning must be an int >= 0, got {max_transitioning!r}")
     if max_transitioning < 0:
         raise ValueRangeError(f"max_transitioning must be >= 0, got {max_transitioning}")
-
-
-def _same_kind(level: object, blocks: list[Block]) -> Sequence[Block]:
-    """``blocks`` as a FilteredLevel when ``level`` was one."""
-    return FilteredLevel(blocks, level.singular) if isinstance(level, FilteredLevel) else blocks
-
-
-def _fully_on(block: Block) -> Block:
-    return Block(block.jacobian, block.command, 1.0, block.name)
-
-
-def _check_levels(
-    levels: object, n: int | None = None, keep_filters: bool = False
-) -> list[Sequence[Block]]:
-    """Levels as lists of Blocks (FilteredLevels kept with ``keep_filters``), Jacobians with n
-    columns."""
-    if isinstance(levels, Block) or not isinstance(levels, Sequence):
-        raise ShapeError("levels must be a sequence of levels, each a sequence of Block")
-    checked: list[list[Block]] = []
-    for k, level in enumerate(levels):
-        if isinstance(level, Block) or not isinstance(level, Sequence):
-            raise ShapeError(f"level {k} must be a sequence of Block, got {type(level).__name__}")
-        for i, block in enumerate(level):
-            if not isinstance(block, Block):
-                raise ShapeError(f"level {k} item {i} must be a Block, got {type(block).__name__}")
-            if n is not None and block.jacobian.shape[1] != n:
-                raise ShapeError(
-                    f"level {k} block {i} ({block.name or 'unnamed'}): Jacobian must have shape "
-                    f"({block.dim}, {n}) to match A ({n}×{n}), got {block.jacobian.shape}"
-                )
-        checked.append(level if keep_filters and isinstance(level, FilteredLevel) else list(level))
-    return checked
