@@ -185,9 +185,15 @@ class Controller:
             )
         try:
             if self.engine == "fast":
-                exact = self._plan.update(moving)
+                roles = self._plan.update(moving, t)
                 result = solve(
-                    state.mass, levels, exact=exact, left_out=dropped, **self._solve_options
+                    state.mass,
+                    levels,
+                    exact=roles.exact,
+                    demoting=roles.demoting,
+                    demotion_weight=roles.weight,
+                    left_out=dropped,
+                    **self._solve_options,
                 )
             else:
                 result = engine_reference.solve(state.mass, levels, **self._solve_options)

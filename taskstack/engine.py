@@ -65,12 +65,17 @@ while the number of leaves stays within ``max_subsets``; a block that *enters* t
 bound is full joins a *surplus* set instead, whose blocks are switched on together by one shared
 uniform draw — the ordered form of spec §3, ``Σ_k (h_(k) − h_(k+1)) τ*(F ∪ first k)`` — at a cost
 of one extra leaf per surplus block. Any such coupling keeps τ continuous in every h and exact at
-the vertices of the h-cube (there the draw is deterministic); the choice of which blocks are exact is
-kept by a :class:`TransitionPlan` for as long as a block is in transition, so that it never changes
-while it would matter. A filtered level combines up to ``DIRECTIONS_EXACT`` fading directions per
-branch exactly, the rest of that branch's by the same ordered coupling (fewer only when the branches
-exceed ``EMERGENCY_FACTOR × max_subsets``). Every result says how many items were approximated
-(``EngineResult.approximated``).
+the vertices of the h-cube (there the draw is deterministic). A :class:`TransitionPlan` keeps each
+block's role while it is in transition, so that roles change only at h = 0 or 1, where every
+coupling agrees — or by a *demotion*: while the blocks cost more than the bound, the most recent
+exact block moves to the ordered coupling through a blend ``(1 − λ) τ(before) + λ τ(after)``, λ
+rising as a cosine step over ``demotion_time``, one block at a time, until the cost
+``2^e (s + 1)`` is within the bound (or every block is in the ordered coupling: m + 1 leaves, the
+least a coupling exact at the vertices can cost). During a blend both couplings are computed, so
+the work may exceed the bound for that long. A filtered level combines up to ``DIRECTIONS_EXACT``
+fading directions per branch exactly, the rest of that branch's by the same ordered coupling
+(fewer only when the branches exceed ``EMERGENCY_FACTOR × max_subsets``). Every result says how
+many items were approximated (``EngineResult.approximated``).
 """
 
 from __future__ import annotations
@@ -84,7 +89,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from taskstack._checks import as_activation, as_array
-from taskstack.activation import SingularFilter
+from taskstack.activation import SingularFilter, cosine_step
 from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
 from taskstack.linalg import MassMatrix, cholesky_and_inverse
 
@@ -95,6 +100,7 @@ __all__ = [
     "LevelDiagnostics",
     "SingularFilter",
     "TransitionPlan",
+    "TransitionRoles",
     "hierarchy",
     "solve",
 ]
@@ -105,6 +111,8 @@ Method = Literal["exact", "ordered"]
 DEFAULT_RANK_RTOL = 1e-9
 #: Default bound on the leaves (ordinary hierarchical solves) of one tick's exact part.
 DEFAULT_MAX_SUBSETS = 256
+#: Default duration of the blend that demotes an exact block to the ordered coupling, s.
+DEFAULT_DEMOTION_TIME = 0.05
 #: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
 #: (their eigenspace does not depend on the basis eigh picks inside it).
 SIGMA_GROUPING_RTOL = 1e-6
@@ -224,20 +232,47 @@ class EngineResult:
     approximated: int = 0
 
 
+class TransitionRoles(NamedTuple):
+    """How the transitioning blocks are combined at one tick (:meth:`TransitionPlan.update`).
+
+    Attributes:
+        exact: names of the blocks combined independently (exact IDVA among them).
+        demoting: an exact block being moved to the ordered coupling, or None.
+        weight: λ in [0, 1] of that move: ``τ = (1 − λ) τ(exact) + λ τ(exact ∖ {demoting})``.
+    """
+
+    exact: frozenset[str]
+    demoting: str | None = None
+    weight: float = 0.0
+
+
 class TransitionPlan:
     """Which transitioning blocks are combined exactly, remembered from tick to tick.
 
     A block entering transition (0 < h < 1) is made exact if the exact part then stays within
     ``max_subsets`` leaves, ``2^(e+1) (s+1) ≤ max_subsets`` with e exact and s surplus blocks;
     otherwise it joins the surplus (ordered coupling, one leaf more per block). It keeps that role
-    until it leaves transition, so the torque stays continuous: roles change only at h = 0 or 1,
-    where every coupling gives the same torque. The controller holds one plan; blocks are named.
+    until it leaves transition or is demoted: roles change at h = 0 or 1, where every coupling gives
+    the same torque, or by a demotion blended over ``demotion_time`` s.
+
+    Demotion (when ``update`` is given the time): while the blocks cost more than the bound,
+    ``2^e (s+1) > max_subsets`` (surplus blocks entered when it was full), the most recent exact
+    block moves to the ordered coupling, the torque being the blend
+    ``(1 − λ) τ(before) + λ τ(after)`` with λ the cosine step from 0 to 1 over ``demotion_time``;
+    one block at a time, until the cost is within the bound. During a blend both are computed.
+    The torque stays continuous in time, and in every h at each λ.
     """
 
-    def __init__(self, max_subsets: int = DEFAULT_MAX_SUBSETS) -> None:
+    def __init__(
+        self, max_subsets: int = DEFAULT_MAX_SUBSETS, demotion_time: float = DEFAULT_DEMOTION_TIME
+    ) -> None:
         self.max_subsets = _check_budget(max_subsets)
+        if not (isinstance(demotion_time, (int, float)) and 0.0 < demotion_time < math.inf):
+            raise ValueRangeError(f"demotion_time must be a time > 0 in s, got {demotion_time!r}")
+        self.demotion_time = float(demotion_time)
         self._exact: dict[str, None] = {}
         self._surplus: dict[str, None] = {}
+        self._demoting: tuple[str, float] | None = None  # (name, start time)
 
     @property
     def exact(self) -> frozenset[str]:
@@ -249,9 +284,13 @@ class TransitionPlan:
         """Names of the blocks currently in the ordered coupling."""
         return frozenset(self._surplus)
 
-    def update(self, moving: Sequence[str]) -> frozenset[str]:
-        """Forget blocks no longer in transition, place new ones (in the order given, the stack's);
-        returns the exact set for this tick."""
+    def cost(self) -> int:
+        """Leaves of the blocks' coupling, ``2^e (s + 1)``."""
+        return 2 ** len(self._exact) * (len(self._surplus) + 1)
+
+    def update(self, moving: Sequence[str], t: float | None = None) -> TransitionRoles:
+        """Forget blocks no longer in transition, place new ones (in the order given, the
+        stack's), and with the time ``t`` (s) advance or start a demotion; the roles of this tick."""
         if len(self._exact) + len(self._surplus) != len(moving) or not all(
             name in self._exact or name in self._surplus for name in moving
         ):
@@ -259,6 +298,8 @@ class TransitionPlan:
             for role in (self._exact, self._surplus):
                 for name in [name for name in role if name not in current]:
                     del role[name]
+            if self._demoting is not None and self._demoting[0] not in current:
+                self._demoting = None  # it left transition: nothing left to blend
             for name in moving:
                 if name in self._exact or name in self._surplus:
                     continue
@@ -267,12 +308,26 @@ class TransitionPlan:
                     self._exact[name] = None
                 else:
                     self._surplus[name] = None
-        return frozenset(self._exact)
+        if t is None:
+            return TransitionRoles(frozenset(self._exact))
+        while True:
+            if self._demoting is None:
+                if self.cost() <= self.max_subsets or not self._exact:
+                    return TransitionRoles(frozenset(self._exact))
+                self._demoting = (next(reversed(self._exact)), t)
+            name, start = self._demoting
+            weight = cosine_step((t - start) / self.demotion_time)
+            if weight < 1.0:
+                return TransitionRoles(frozenset(self._exact), name, weight)
+            del self._exact[name]  # the blend is over: the block is in the ordered coupling
+            self._surplus[name] = None
+            self._demoting = None
 
     def reset(self) -> None:
         """Forget every role (a new run)."""
         self._exact.clear()
         self._surplus.clear()
+        self._demoting = None
 
 
 def solve(
@@ -283,6 +338,8 @@ def solve(
     rank_rtol: float = DEFAULT_RANK_RTOL,
     max_subsets: int = DEFAULT_MAX_SUBSETS,
     exact: Collection[str] | None = None,
+    demoting: str | None = None,
+    demotion_weight: float = 0.0,
     paper_literal: bool = False,
     check: bool = True,
     left_out: int = 0,
@@ -300,8 +357,11 @@ def solve(
         rank_rtol: relative eigenvalue threshold of the truncated pseudo-inverse.
         max_subsets: bound on the leaves of the exact part (see the module docstring).
         exact: names of the transitioning blocks to combine exactly (a
-            :meth:`TransitionPlan.update` result); None: the first ones in stack order, as many as
-            the bound allows.
+            :class:`TransitionRoles` from :meth:`TransitionPlan.update`); None: the first ones in
+            stack order, as many as the bound allows.
+        demoting, demotion_weight: a block of ``exact`` being moved to the ordered coupling and
+            λ in [0, 1]: the torque is ``(1 − λ) τ(exact) + λ τ(exact ∖ {demoting})`` (both
+            computed; their work adds up).
         paper_literal: the paper's printed eq. (12) and recursion (16), for comparison only
             (computed by the reference engine, every block exact).
         check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
@@ -323,7 +383,21 @@ def solve(
         )
     solver = _Solver(mass, levels, method, rank_rtol, max_subsets, exact)
     solver.dropped += left_out
-    return solver.run()
+    result = solver.run()
+    if demoting is None or exact is None or demoting not in exact or demotion_weight <= 0.0:
+        return result
+    after = _Solver(mass, levels, method, rank_rtol, max_subsets, set(exact) - {demoting})
+    after.dropped += left_out
+    moved = after.run()
+    w = float(demotion_weight)
+    return EngineResult(
+        tau=(1.0 - w) * result.tau + w * moved.tau,
+        levels=result.levels,
+        transitioning=result.transitioning,
+        dropped=result.dropped,
+        subsets_evaluated=result.subsets_evaluated + moved.subsets_evaluated,
+        approximated=max(result.approximated, moved.approximated),
+    )
 
 
 def hierarchy(

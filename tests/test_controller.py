@@ -201,9 +201,9 @@ def test_fast_engine_equals_reference_through_every_scenario(name):
         assert transitions > 0, f"{name}: no tick in transition was compared"
 
 
-def test_work_bound_in_closed_loop_is_continuous_and_reported():
+def test_work_bound_in_closed_loop_is_reported():
     """The arm6 collision scenario with a tiny work bound: transitions beyond it are combined by
-    the ordered coupling; the torque stays as smooth as the exact run's and the run says so."""
+    the ordered coupling, exact blocks are demoted, and the run says so."""
     from taskstack.metrics import summarize
 
     spec = registry().scenarios.get_obj("collision")
@@ -219,7 +219,45 @@ def test_work_bound_in_closed_loop_is_continuous_and_reported():
         results[bound] = (log, summarize(log, controller.model))
     bounded, exact = results[4][1], results[4096][1]
     assert exact.approximated_ticks == 0 and bounded.approximated_ticks > 0
-    assert bounded.max_subsets_evaluated < exact.max_subsets_evaluated
-    assert bounded.max_torque_step <= 1.5 * exact.max_torque_step
     log = results[4][0]
     assert log.approximated.shape == log.time.shape and log.approximated.max() > 0
+    assert np.all(np.isfinite(log.tau))
+
+
+def test_demotion_changes_the_torque_continuously_in_time():
+    """Five joints in their limit buffers at a fixed state (fixed h), bound 4: the plan demotes
+    exact blocks one at a time over demotion_time; the torque moves continuously from the first
+    roles' value to the last ones', no faster than the blend's cosine step allows."""
+    from taskstack.engine import DEFAULT_DEMOTION_TIME
+    from taskstack.tasks import JointLimits, Orientation, Position
+
+    robot = load("panda")
+    q = np.array(robot.home_q)
+    names = Controller(robot, Stack([[JointPosture()]])).model.joint_names
+    upper = {names[i]: float(q[i] + 0.05 + 0.01 * i) for i in range(5)}  # inside each buffer
+    stack = Stack(
+        [
+            Level([JointLimits(upper=upper, buffer=0.15)], name="limits"),
+            Level([Orientation(robot.tool_frame)], name="orientation"),
+            Level([Position(robot.tool_frame)], name="position"),
+            Level([JointPosture()], name="posture"),
+        ]
+    )
+    controller = Controller(robot, stack, max_subsets=4)
+    dq = np.zeros(len(q))
+    dt, taus, demoting = 0.002, [], []
+    for k in range(200):
+        record = controller.compute(q, dq, k * dt)
+        assert record.engine.transitioning == 5
+        taus.append(record.tau)
+        demoting.append(controller._plan._demoting is not None)
+    taus = np.array(taus)
+    assert demoting[0] and not demoting[-1]  # demotions start at once and end
+    total = np.abs(taus[-1] - taus[0]).max()
+    assert total > 1e-3  # the coupling did change the torque
+    steps = np.abs(np.diff(taus, axis=0)).max(axis=1)
+    # Each blend moves by at most its own (before − after) at slope π/2 per demotion_time.
+    assert steps.max() <= 1.5 * total * (np.pi / 2) * dt / DEFAULT_DEMOTION_TIME
+    # All five in the ordered coupling: m + 1 = 6 leaves, the least a coupling exact at the vertices
+    # of the h-cube can cost (the bound, 4, is below it: the plan goes as far as it can).
+    assert controller._plan.exact == frozenset() and controller._plan.cost() == 6

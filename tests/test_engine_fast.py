@@ -246,22 +246,62 @@ def test_no_hang_with_many_fading_directions_and_blocks():
 
 def test_plan_roles_stick_while_in_transition():
     plan = TransitionPlan(max_subsets=8)
-    assert plan.update(["a", "b"]) == {"a", "b"}
-    assert plan.update(["a", "b", "c"]) == {"a", "b", "c"}  # 2^3 = 8
-    assert plan.update(["a", "b", "c", "d", "e"]) == {"a", "b", "c"}
+    assert plan.update(["a", "b"]).exact == {"a", "b"}
+    assert plan.update(["a", "b", "c"]).exact == {"a", "b", "c"}  # 2^3 = 8
+    assert plan.update(["a", "b", "c", "d", "e"]).exact == {"a", "b", "c"}
     assert plan.surplus == {"d", "e"}
     # "a" leaves: "d" and "e" keep their role (a promotion would jump); a newcomer takes the room.
-    assert plan.update(["b", "c", "d", "e"]) == {"b", "c"}
-    assert plan.update(["b", "c", "d", "e", "f"]) == {"b", "c"}  # 2^3 · 3 > 8: surplus
+    assert plan.update(["b", "c", "d", "e"]).exact == {"b", "c"}
+    assert plan.update(["b", "c", "d", "e", "f"]).exact == {"b", "c"}  # 2^3 · 3 > 8: surplus
     assert plan.surplus == {"d", "e", "f"}
-    assert plan.update([]) == frozenset() and plan.surplus == frozenset()
-    assert plan.update(["x"]) == {"x"}
+    assert plan.update([]).exact == frozenset() and plan.surplus == frozenset()
+    assert plan.update(["x"]).exact == {"x"}
     plan.reset()
     assert plan.exact == frozenset()
     with pytest.raises(ValueRangeError, match="max_subsets must be >= 1"):
         TransitionPlan(0)
     with pytest.raises(ValueRangeError, match="max_subsets must be an int"):
         TransitionPlan(2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="demotion_time must be a time > 0"):
+        TransitionPlan(8, demotion_time=0.0)
+
+
+def test_plan_demotes_one_block_at_a_time_back_within_the_bound():
+    """Five blocks with a bound of 8: a, b, c exact and d, e surplus cost 2^3 · 3 = 24 leaves. With
+    the time, the plan blends the most recent exact block into the ordered coupling over
+    demotion_time, then the next, until 2^e (s + 1) ≤ 8."""
+    plan = TransitionPlan(max_subsets=8, demotion_time=0.1)
+    moving = ["a", "b", "c", "d", "e"]
+    roles = plan.update(moving, t=0.0)
+    assert roles.exact == {"a", "b", "c"} and roles.demoting == "c" and roles.weight == 0.0
+    assert plan.update(moving, t=0.05).weight == pytest.approx(0.5)
+    roles = plan.update(moving, t=0.1)  # c done; b starts (2^2 · 4 = 16 > 8)
+    assert roles.exact == {"a", "b"} and roles.demoting == "b" and roles.weight == 0.0
+    roles = plan.update(moving, t=0.2)  # b done; 2 · 5 = 10 > 8: a starts
+    assert roles.exact == {"a"} and roles.demoting == "a"
+    roles = plan.update(moving, t=0.3)  # a done: 1 · 6 = 6 ≤ 8
+    assert roles == (frozenset(), None, 0.0) and plan.cost() == 6
+    # A block being demoted that leaves transition ends its blend (it is at h = 0 or 1).
+    plan = TransitionPlan(max_subsets=8, demotion_time=0.1)
+    assert plan.update(moving, t=0.0).demoting == "c"
+    roles = plan.update(["a", "b", "d", "e"], t=0.05)  # still 2^2 · 3 = 12 > 8: the next one
+    assert roles == ({"a", "b"}, "b", 0.0) and plan.cost() == 12
+
+
+def test_demotion_blend_is_continuous_and_ends_at_the_new_roles():
+    rng = np.random.default_rng(12)
+    h = [0.3, 0.6, 0.45, 0.8, 0.2]
+    A, levels, _, _ = one_level(rng, 7, 5, h)
+    exact = {"b0", "b1", "b2"}
+    before = solve(A, levels, exact=exact, max_subsets=8).tau
+    after = solve(A, levels, exact=exact - {"b2"}, max_subsets=8).tau
+    start = solve(A, levels, exact=exact, demoting="b2", demotion_weight=0.0).tau
+    np.testing.assert_array_equal(start, before)
+    middle = solve(A, levels, exact=exact, demoting="b2", demotion_weight=0.25)
+    np.testing.assert_allclose(middle.tau, 0.75 * before + 0.25 * after, rtol=1e-12)
+    assert middle.subsets_evaluated == 8 * 3 + 4 * 4  # both couplings are computed
+    end = solve(A, levels, exact=exact, demoting="b2", demotion_weight=1.0).tau
+    np.testing.assert_allclose(end, after, rtol=1e-12, atol=1e-12)
 
 
 def test_fading_directions_keep_their_coupling_when_a_block_above_starts_fading():
