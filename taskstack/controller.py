@@ -135,6 +135,11 @@ class Controller:
             self._solve_options.update(max_subsets=max_subsets, check=False)
 
     @property
+    def transition_plan(self) -> TransitionPlan:
+        """Which transitioning blocks the work bound combines exactly (read it, do not change it)."""
+        return self._plan
+
+    @property
     def model(self) -> ModelInfo:
         """The robot model the tasks are bound to."""
         return self.dynamics.model

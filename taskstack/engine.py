@@ -284,6 +284,11 @@ class TransitionPlan:
         """Names of the blocks currently in the ordered coupling."""
         return frozenset(self._surplus)
 
+    @property
+    def demoting(self) -> str | None:
+        """The exact block being demoted to the ordered coupling, or None."""
+        return None if self._demoting is None else self._demoting[0]
+
     def cost(self) -> int:
         """Leaves of the blocks' coupling, ``2^e (s + 1)``."""
         return 2 ** len(self._exact) * (len(self._surplus) + 1)
@@ -691,8 +696,6 @@ class _Solver:
         else:
             weights = atom_w
         size = len(weights)
-        if size > self.max_subsets * (1 + len(self.surplus_h)):
-            return None  # (not reached: the plan keeps within the bound)
         level_masks: dict[int, np.ndarray] = {}
         for g, (k, span, _) in enumerate(exact):
             mask = level_masks.setdefault(k, np.ones((size, rows[k].J.shape[0])))

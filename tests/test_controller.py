@@ -250,7 +250,7 @@ def test_demotion_changes_the_torque_continuously_in_time():
         record = controller.compute(q, dq, k * dt)
         assert record.engine.transitioning == 5
         taus.append(record.tau)
-        demoting.append(controller._plan._demoting is not None)
+        demoting.append(controller.transition_plan.demoting is not None)
     taus = np.array(taus)
     assert demoting[0] and not demoting[-1]  # demotions start at once and end
     total = np.abs(taus[-1] - taus[0]).max()
@@ -260,4 +260,5 @@ def test_demotion_changes_the_torque_continuously_in_time():
     assert steps.max() <= 1.5 * total * (np.pi / 2) * dt / DEFAULT_DEMOTION_TIME
     # All five in the ordered coupling: m + 1 = 6 leaves, the least a coupling exact at the vertices
     # of the h-cube can cost (the bound, 4, is below it: the plan goes as far as it can).
-    assert controller._plan.exact == frozenset() and controller._plan.cost() == 6
+    plan = controller.transition_plan
+    assert plan.exact == frozenset() and plan.cost() == 6
