@@ -13,8 +13,16 @@ from taskstack.errors import ActivationError, NonFiniteError, ShapeError, ValueR
 def as_array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
     """Return ``value`` as a finite float array of ``shape`` (``None`` = any size on that axis).
 
-    Raises ShapeError (stating the expected and the received shape) or NonFiniteError.
+    Raises ShapeError (stating the expected and the received shape) or NonFiniteError. A float
+    array of the right shape is returned as is (the control loop's case: no conversion).
     """
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.shape == tuple(shape)  # never equal when shape holds None
+        and math.isfinite(float(value.sum()))
+    ):
+        return value
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -55,12 +55,7 @@ def frozen(array: np.ndarray) -> np.ndarray:
 def joint_vector(name: str, value: object, n: int) -> np.ndarray:
     """A read-only copy of ``value`` as a finite float vector (n,): the check a backend makes on
     the joint state it is given (ShapeError / NonFiniteError naming ``name``)."""
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
-        out = value.copy()
-        if not np.isfinite(out).all():
-            as_array(name, out, (n,))  # raises NonFiniteError with the values
-    else:
-        out = np.array(as_array(name, value, (n,)))
+    out = np.array(as_array(name, value, (n,)))
     out.setflags(write=False)
     return out
 

@@ -416,11 +416,16 @@ def hierarchy(
 
     Same inputs and result as :func:`solve`; blocks with h = 0 are still left out.
     """
-    on = [
+    return solve(mass_matrix, all_on(levels), rank_rtol=rank_rtol, paper_literal=paper_literal)
+
+
+def all_on(levels: Sequence[Sequence[Block]]) -> list[Sequence[Block]]:
+    """``levels`` with every block of h > 0 at h = 1 and those at h = 0 left out (filters kept):
+    the input of the ordinary hierarchy τ*(S), for either engine."""
+    return [
         _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
         for level in _check_levels(levels)
     ]
-    return solve(mass_matrix, on, rank_rtol=rank_rtol, paper_literal=paper_literal)
 
 
 # --------------------------------------------------------------------------------------------------

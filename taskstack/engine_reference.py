@@ -41,8 +41,7 @@ from taskstack.engine import (
     FilteredLevel,
     LevelDiagnostics,
     _check_levels,
-    _fully_on,
-    _same_kind,
+    all_on,
 )
 from taskstack.errors import NonFiniteError, TooManyTransitionsError, ValueRangeError
 from taskstack.linalg import MassMatrix
@@ -145,15 +144,7 @@ def hierarchy(
 
     Same inputs and result as :func:`solve`; blocks with h = 0 are still left out.
     """
-    return solve(
-        mass_matrix,
-        [
-            _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
-            for level in _check_levels(levels)
-        ],
-        rank_rtol=rank_rtol,
-        paper_literal=paper_literal,
-    )
+    return solve(mass_matrix, all_on(levels), rank_rtol=rank_rtol, paper_literal=paper_literal)
 
 
 def solve(

@@ -7,7 +7,6 @@ feed-forward, or for a constant target, ẋ_d = ẍ_d = 0 and this is the paper'
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -106,15 +105,7 @@ class Tracking:
         return self.kp * error + self.kv * (sample.velocity - velocity) + sample.acceleration
 
     def _value(self, value: object) -> np.ndarray:
-        if (
-            type(value) is np.ndarray
-            and value.dtype == np.float64
-            and value.shape == self._value_shape
-            and math.isfinite(float(value.sum()))
-        ):
-            array = value  # a reference's fresh sample: no conversion
-        else:
-            array = as_array(f"{self._label} target", value, self._value_shape)
+        array = as_array(f"{self._label} target", value, self._value_shape)
         if self._check is not None:
             try:
                 self._check(array)
@@ -125,11 +116,4 @@ class Tracking:
     def _tangent(self, what: str, value: object) -> np.ndarray:
         if value is None or not self.feedforward:
             return self._zero
-        if (
-            type(value) is np.ndarray
-            and value.dtype == np.float64
-            and value.shape == (self._dim,)
-            and math.isfinite(float(value.sum()))
-        ):
-            return value
         return as_array(f"{self._label} {what}", value, (self._dim,))
