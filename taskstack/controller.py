@@ -33,6 +33,7 @@ from taskstack.engine import (
     TransitionPlan,
     check_options,
     solve,
+    warm_up,
 )
 from taskstack.errors import NonFiniteError, TaskError
 from taskstack.plugins import registry
@@ -130,6 +131,9 @@ class Controller:
             raise TaskError(f"engine must be 'fast' or 'reference', got {engine!r}")
         self.engine = engine
         self._plan = TransitionPlan(max_subsets)
+        if engine == "fast":
+            warm_up()  # set-up, not the first tick, pays for loading the compiled kernels
+        self._fading = 1.0  # φ of the last tick: how much fading directions multiplied its leaves
         self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
         if engine == "fast":
             self._solve_options.update(max_subsets=max_subsets, check=False)
@@ -190,7 +194,7 @@ class Controller:
             )
         try:
             if self.engine == "fast":
-                roles = self._plan.update(moving, t)
+                roles = self._plan.update(moving, t, self._fading)
                 result = solve(
                     state.mass,
                     levels,
@@ -200,6 +204,7 @@ class Controller:
                     left_out=dropped,
                     **self._solve_options,
                 )
+                self._fading = self._plan.fading_factor(result)
             else:
                 result = engine_reference.solve(state.mass, levels, **self._solve_options)
                 result = dataclasses.replace(result, dropped=result.dropped + dropped)
@@ -237,6 +242,7 @@ class Controller:
         """Forget the transition plan (which blocks the work bound combines exactly): call
         between runs that reuse this controller."""
         self._plan.reset()
+        self._fading = 1.0
 
 
 def _blame_non_finite(evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None]]) -> None:

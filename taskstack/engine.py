@@ -42,7 +42,8 @@ How it is computed
     * **One tree, batched.** The subsets share every level above their first difference: the engine
       walks the levels once, carrying a batch of partial solutions (u, P, weight) — one per branch
       so far — and multiplies the batch only at a level that holds transitioning blocks or fading
-      directions. Each level is one stacked numpy pass over the batch; blocks that are off in a
+      directions. Each level is one pass over the batch, compiled (:mod:`taskstack._kernels`: the
+      loops over branches, which numpy would run as dozens of small calls); blocks that are off in a
       branch have their rows zeroed (regularised on the diagonal), so every branch has the same
       shapes. The torque is the weighted sum of the leaves: ``τ = L Σ_b w_b u_b``.
     * **One factorisation when every level is full rank.** If each level above the lowest has
@@ -56,9 +57,10 @@ How it is computed
       matrix; a level that takes every remaining degree of freedom (a posture level) through the
       regularised normal matrix ``Mᵀ M + c (I − P)``. Each is accepted only with a certificate that
       every eigenvalue is above the truncation threshold (``1 / ‖G⁻¹‖_F``, a lower bound of the
-      smallest eigenvalue); otherwise, and at every filtered level, the branch takes the exact
-      truncated eigendecomposition of the reference. Once no degree of freedom is left, the levels
-      below are not solved.
+      smallest eigenvalue); a rank-deficient level whose dropped part is round-off through a QR
+      factorisation with column pivoting, certified the same way; otherwise, and at every filtered
+      level, the branch takes the exact truncated eigendecomposition of the reference. Once no
+      degree of freedom is left, the levels below are not solved.
 
 Work bound (``max_subsets``). Exact IDVA costs 2^m ordinary solves. Transitioning blocks are exact
 while the number of leaves stays within ``max_subsets``; a block that *enters* transition when the
@@ -71,11 +73,12 @@ coupling agrees — or by a *demotion*: while the blocks cost more than the boun
 exact block moves to the ordered coupling through a blend ``(1 − λ) τ(before) + λ τ(after)``, λ
 rising as a cosine step over ``demotion_time``, one block at a time, until the cost
 ``2^e (s + 1)`` is within the bound (or every block is in the ordered coupling: m + 1 leaves, the
-least a coupling exact at the vertices can cost). During a blend both couplings are computed, so
-the work may exceed the bound for that long. A filtered level combines up to ``DIRECTIONS_EXACT``
-fading directions per branch exactly, the rest of that branch's by the same ordered coupling
-(fewer only when the branches exceed ``EMERGENCY_FACTOR × max_subsets``). Every result says how
-many items were approximated (``EngineResult.approximated``).
+least a coupling exact at the vertices can cost). The blend is one coupling on the leaves of the
+first (the second's leaves are among them), so it costs no more than the first. A filtered level
+combines up to ``DIRECTIONS_EXACT`` fading directions per branch exactly, the rest of that
+branch's by the same ordered coupling (fewer only when the branches exceed
+``EMERGENCY_FACTOR × max_subsets``). Every result says how many items were approximated
+(``EngineResult.approximated``).
 """
 
 from __future__ import annotations
@@ -88,7 +91,9 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from taskstack import _kernels
 from taskstack._checks import as_activation, as_array
+from taskstack._kernels import warm_up
 from taskstack.activation import SingularFilter, cosine_step
 from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
 from taskstack.linalg import MassMatrix, cholesky_and_inverse
@@ -103,6 +108,7 @@ __all__ = [
     "TransitionRoles",
     "hierarchy",
     "solve",
+    "warm_up",
 ]
 
 Method = Literal["exact", "ordered"]
@@ -123,10 +129,6 @@ DIRECTIONS_EXACT = 4
 #: When that would make more than EMERGENCY_FACTOR × max_subsets leaves, the directions get only
 #: the room the bound leaves (the coupling may then change with the number of branches).
 EMERGENCY_FACTOR = 16
-#: Up to this many branches a level is solved branch by branch (2-D arrays), beyond it as a batch.
-SMALL_BATCH = 4
-#: Up to this many matrices, factorisations go to LAPACK one by one rather than batched.
-LAPACK_BATCH = 16
 
 
 @dataclass(frozen=True)
@@ -256,11 +258,16 @@ class TransitionPlan:
     the same torque, or by a demotion blended over ``demotion_time`` s.
 
     Demotion (when ``update`` is given the time): while the blocks cost more than the bound,
-    ``2^e (s+1) > max_subsets`` (surplus blocks entered when it was full), the most recent exact
+    ``2^e (s+1) φ > max_subsets`` (surplus blocks entered when it was full), the most recent exact
     block moves to the ordered coupling, the torque being the blend
     ``(1 − λ) τ(before) + λ τ(after)`` with λ the cosine step from 0 to 1 over ``demotion_time``;
-    one block at a time, until the cost is within the bound. During a blend both are computed.
-    The torque stays continuous in time, and in every h at each λ.
+    one block at a time, until the cost is within the bound. The blend is one coupling on the
+    leaves of the first (the engine computes it at no extra cost). The torque stays continuous in
+    time, and in every h at each λ.
+
+    φ ≥ 1 (``fading`` in :meth:`update`) is the factor by which fading singular directions
+    multiply the leaves, measured on the last tick (:meth:`fading_factor`), so that the one bound
+    covers the blocks and the filters together.
     """
 
     def __init__(
@@ -273,6 +280,7 @@ class TransitionPlan:
         self._exact: dict[str, None] = {}
         self._surplus: dict[str, None] = {}
         self._demoting: tuple[str, float] | None = None  # (name, start time)
+        self._fading = 1.0
 
     @property
     def exact(self) -> frozenset[str]:
@@ -293,9 +301,19 @@ class TransitionPlan:
         """Leaves of the blocks' coupling, ``2^e (s + 1)``."""
         return 2 ** len(self._exact) * (len(self._surplus) + 1)
 
-    def update(self, moving: Sequence[str], t: float | None = None) -> TransitionRoles:
+    def fading_factor(self, result: EngineResult) -> float:
+        """φ ≥ 1 of a tick's result: its leaves over the cost of its blocks' coupling."""
+        if result.transitioning != len(self._exact) + len(self._surplus):
+            return 1.0  # roles and result disagree (not this plan's tick): no information
+        return max(1.0, result.subsets_evaluated / self.cost())
+
+    def update(
+        self, moving: Sequence[str], t: float | None = None, fading: float = 1.0
+    ) -> TransitionRoles:
         """Forget blocks no longer in transition, place new ones (in the order given, the
-        stack's), and with the time ``t`` (s) advance or start a demotion; the roles of this tick."""
+        stack's), and with the time ``t`` (s) advance or start a demotion; the roles of this tick.
+        ``fading``: φ of the last tick (:meth:`fading_factor`)."""
+        self._fading = max(1.0, float(fading))
         if len(self._exact) + len(self._surplus) != len(moving) or not all(
             name in self._exact or name in self._surplus for name in moving
         ):
@@ -309,7 +327,7 @@ class TransitionPlan:
                 if name in self._exact or name in self._surplus:
                     continue
                 e, s = len(self._exact), len(self._surplus)
-                if 2 ** (e + 1) * (s + 1) <= self.max_subsets:
+                if 2 ** (e + 1) * (s + 1) * self._fading <= self.max_subsets:
                     self._exact[name] = None
                 else:
                     self._surplus[name] = None
@@ -317,7 +335,7 @@ class TransitionPlan:
             return TransitionRoles(frozenset(self._exact))
         while True:
             if self._demoting is None:
-                if self.cost() <= self.max_subsets or not self._exact:
+                if self.cost() * self._fading <= self.max_subsets or not self._exact:
                     return TransitionRoles(frozenset(self._exact))
                 self._demoting = (next(reversed(self._exact)), t)
             name, start = self._demoting
@@ -333,6 +351,7 @@ class TransitionPlan:
         self._exact.clear()
         self._surplus.clear()
         self._demoting = None
+        self._fading = 1.0
 
 
 def solve(
@@ -365,8 +384,8 @@ def solve(
             :class:`TransitionRoles` from :meth:`TransitionPlan.update`); None: the first ones in
             stack order, as many as the bound allows.
         demoting, demotion_weight: a block of ``exact`` being moved to the ordered coupling and
-            λ in [0, 1]: the torque is ``(1 − λ) τ(exact) + λ τ(exact ∖ {demoting})`` (both
-            computed; their work adds up).
+            λ in [0, 1]: the torque is ``(1 − λ) τ(exact) + λ τ(exact ∖ {demoting})``, computed
+            as one coupling on the leaves of the first.
         paper_literal: the paper's printed eq. (12) and recursion (16), for comparison only
             (computed by the reference engine, every block exact).
         check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
@@ -386,23 +405,13 @@ def solve(
         return engine_reference.solve(
             mass, levels, method=method, rank_rtol=rank_rtol, paper_literal=True
         )
-    solver = _Solver(mass, levels, method, rank_rtol, max_subsets, exact)
-    solver.dropped += left_out
-    result = solver.run()
-    if demoting is None or exact is None or demoting not in exact or demotion_weight <= 0.0:
-        return result
-    after = _Solver(mass, levels, method, rank_rtol, max_subsets, set(exact) - {demoting})
-    after.dropped += left_out
-    moved = after.run()
-    w = float(demotion_weight)
-    return EngineResult(
-        tau=(1.0 - w) * result.tau + w * moved.tau,
-        levels=result.levels,
-        transitioning=result.transitioning,
-        dropped=result.dropped,
-        subsets_evaluated=result.subsets_evaluated + moved.subsets_evaluated,
-        approximated=max(result.approximated, moved.approximated),
+    if exact is None or demoting not in exact:
+        demoting, demotion_weight = None, 0.0
+    solver = _Solver(
+        mass, levels, method, rank_rtol, max_subsets, exact, demoting, float(demotion_weight)
     )
+    solver.dropped += left_out
+    return solver.run()
 
 
 def hierarchy(
@@ -456,6 +465,7 @@ class _Batch:
         self.w = weights
         self.free = np.full(size, n)
         self.surplus_on = surplus_on
+        self.atom = np.arange(size)  # the surplus atom (row of ``surplus_on`` at the root) of each
         self.all_on = size - 1
         # Branches with every transitioning block on (any fading directions): their weighted mean
         # is τ*(F ∪ M), the hierarchy the diagnostics describe.
@@ -466,13 +476,15 @@ class _Batch:
         return len(self.w)
 
     def expand(self, factor: int, weights: np.ndarray) -> None:
-        """Each branch into ``factor`` children (child j of b at b·factor + j) of weight w_b·w_j."""
+        """Each branch into ``factor`` children (child j of b at b·factor + j) of weight w_b·w_j,
+        ``weights`` (factor,), or w_b·w_bj with ``weights`` (B, factor)."""
         self.u = np.repeat(self.u, factor, axis=0)
         if self.P is not None:
             self.P = np.repeat(self.P, factor, axis=0)
-        self.w = (self.w[:, None] * weights[None, :]).ravel()
+        self.w = (self.w[:, None] * weights).ravel()
         self.free = np.repeat(self.free, factor)
         self.surplus_on = np.repeat(self.surplus_on, factor, axis=0)
+        self.atom = np.repeat(self.atom, factor)
         self.all_on = self.all_on * factor + factor - 1
         self.blocks_on = np.repeat(self.blocks_on, factor) & np.tile(
             np.arange(factor) == factor - 1, len(self.blocks_on)
@@ -495,10 +507,29 @@ def _subset_weights(h: np.ndarray) -> np.ndarray:
     return np.prod(np.where(masks, h, 1.0 - h), axis=1)
 
 
-def _ordered_atoms(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _blended_weights(h: np.ndarray, j: int, on: np.ndarray) -> np.ndarray:
+    """Weights (B, 2^len(h)) of the patterns of :func:`_subset_masks` in each of B branches: the
+    items independent with activations h, except item j, on with probability ``on`` (B,)."""
+    masks = _subset_masks(len(h))
+    factors = np.where(masks, h, 1.0 - h)
+    factors[:, j] = 1.0
+    return factors.prod(axis=1)[None, :] * np.where(masks[:, j], on[:, None], 1.0 - on[:, None])
+
+
+class _Atoms(NamedTuple):
+    """The ordered coupling's atoms: on-patterns (k, s), weights (k,), and the interval
+    [lower, upper) of the shared uniform U that each stands for (k,) each."""
+
+    patterns: np.ndarray
+    weights: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def _ordered_atoms(h: np.ndarray) -> _Atoms:
     """The ordered coupling of items with activations h (s,): one shared uniform U, item i on iff
-    U < h_i. Returns the on-patterns (k, s) and their weights (k,), zero-weight atoms dropped but
-    the all-on pattern kept (last)."""
+    U < h_i. Zero-weight atoms are dropped but the all-on pattern is kept (last). With no item:
+    one atom, U anywhere in [0, 1)."""
     s = len(h)
     order = np.argsort(-h, kind="stable")
     h_sorted = np.concatenate(([1.0], h[order], [0.0]))
@@ -508,7 +539,17 @@ def _ordered_atoms(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         patterns[k, order[:k]] = True
     keep = weights > 0.0
     keep[-1] = True
-    return patterns[keep], weights[keep]
+    return _Atoms(patterns[keep], weights[keep], h_sorted[1:][keep], h_sorted[:-1][keep])
+
+
+def _demoted_on(h: float, weight: float, atoms: _Atoms) -> np.ndarray:
+    """P(a demoting block is on | surplus atom) for each atom (k,), blended with λ = ``weight``
+    between independence (h) and the ordered coupling it is moving to (on iff U < h, i.e. the
+    part of the atom's U-interval below h). Averaged over the atoms it is h for every λ."""
+    width = atoms.upper - atoms.lower
+    inside = np.clip(h - atoms.lower, 0.0, width) / np.where(width > 0.0, width, 1.0)
+    ordered = np.where(width > 0.0, inside, (h > atoms.lower).astype(float))
+    return (1.0 - weight) * h + weight * ordered
 
 
 class _Solver:
@@ -520,6 +561,8 @@ class _Solver:
         rank_rtol: float,
         max_subsets: int,
         exact: Collection[str] | None,
+        demoting: str | None = None,
+        demotion_weight: float = 0.0,
     ) -> None:
         self.mass = mass
         self.rank_rtol = rank_rtol
@@ -528,11 +571,17 @@ class _Solver:
         self.approximated = 0
         self.transitioning = 0
         self.dropped = 0
-        self._classify(method, exact)
+        # The exact block being demoted: (level, index in that level's ``exact``), its h and λ.
+        self.demoting_at: tuple[int, int] | None = None
+        self.demoting_h = 0.0
+        self.demotion_weight = float(demotion_weight)
+        self._classify(method, exact, demoting if demotion_weight > 0.0 else None)
 
-    def _classify(self, method: Method, exact: Collection[str] | None) -> None:
+    def _classify(
+        self, method: Method, exact: Collection[str] | None, demoting: str | None
+    ) -> None:
         """Whiten the active rows of every level; split transitioning blocks into exact and
-        surplus."""
+        surplus; find the demoting block among the exact ones."""
         whiten = self.mass.whitening  # L⁻¹
         moving: list[tuple[int, int, Block]] = []
         for k, level in enumerate(self.levels):
@@ -597,24 +646,30 @@ class _Solver:
                 start = span.stop
                 if (k, i) in roles:
                     if roles[(k, i)]:
+                        if demoting is not None and block.name == demoting:
+                            self.demoting_at = (k, len(rows.exact))
+                            self.demoting_h = block.activation
                         rows.exact.append((span, block.activation))
                     else:
                         rows.surplus.append((span, len(surplus_h)))
                         surplus_h.append(block.activation)
             self.rows.append(rows)
         self.surplus_h = np.array(surplus_h)
-        self.approximated = len(surplus_h) if len(surplus_h) > 1 else 0
+        coupled = len(surplus_h) + (self.demoting_at is not None)  # in the ordered coupling
+        self.approximated = coupled if coupled > 1 else 0
+
+    def _demoted_on(self, coupling: _Atoms) -> np.ndarray:
+        """P(the demoting block is on | surplus atom), per atom of ``coupling``."""
+        return _demoted_on(self.demoting_h, self.demotion_weight, coupling)
 
     def run(self) -> EngineResult:
         fused = self._fused()
         if fused is not None:
             return fused
         n = self.mass.n
-        if len(self.surplus_h):
-            patterns, weights = _ordered_atoms(self.surplus_h)
-        else:
-            patterns, weights = np.zeros((1, 0), dtype=bool), np.ones(1)
-        batch = _Batch(n, weights, patterns)
+        coupling = _ordered_atoms(self.surplus_h)
+        batch = _Batch(n, coupling.weights, coupling.patterns)
+        on = None if self.demoting_at is None else self._demoted_on(coupling)
         exact_below = list(
             itertools.accumulate([len(r.exact) if r else 0 for r in self.rows][::-1])
         )[::-1]
@@ -628,7 +683,12 @@ class _Solver:
                 continue
             if rows.exact:
                 h = np.array([hk for _, hk in rows.exact])
-                batch.expand(2 ** len(h), _subset_weights(h))
+                if on is not None and self.demoting_at[0] == k:
+                    batch.expand(
+                        2 ** len(h), _blended_weights(h, self.demoting_at[1], on[batch.atom])
+                    )
+                else:
+                    batch.expand(2 ** len(h), _subset_weights(h))
             later = int(exact_below[k + 1]) if k + 1 < len(exact_below) else 0
             diagnostics.append(self._level(rows, batch, later))
         if batch.size == 1:
@@ -691,15 +751,19 @@ class _Solver:
             return self._fused_plain(present)
         # Branches: the surplus atoms × every pattern of the exact blocks, all-on last.
         exact = [(k, span, h) for k in present for span, h in rows[k].exact]
-        if len(self.surplus_h):
-            atoms, atom_w = _ordered_atoms(self.surplus_h)
-        else:
-            atoms, atom_w = np.zeros((1, 0), dtype=bool), np.ones(1)
+        coupling = _ordered_atoms(self.surplus_h)
+        atoms, atom_w = coupling.patterns, coupling.weights
         patterns = _subset_masks(len(exact))
-        if exact:
+        if not exact:
+            weights = atom_w
+        elif self.demoting_at is None:
             weights = np.outer(atom_w, _subset_weights(np.array([h for _, _, h in exact]))).ravel()
         else:
-            weights = atom_w
+            k_x, j_x = self.demoting_at
+            g_x = sum(len(rows[k].exact) for k in present if k < k_x) + j_x
+            on = self._demoted_on(coupling)
+            h_exact = np.array([h for _, _, h in exact])
+            weights = (atom_w[:, None] * _blended_weights(h_exact, g_x, on)).ravel()
         size = len(weights)
         level_masks: dict[int, np.ndarray] = {}
         for g, (k, span, _) in enumerate(exact):
@@ -759,15 +823,9 @@ class _Solver:
                 )  # fmt: skip
                 G = G0 * (mask[:, :, None] * mask[:, None, :])
                 G[:, np.arange(start), np.arange(start)] += c * (1.0 - mask)
-                if size <= LAPACK_BATCH:
-                    factors = [cholesky_and_inverse(G[b])[1] for b in range(size)]
-                    if any(x is None for x in factors):
-                        return None
-                    L_inv = np.array(factors)
-                else:
-                    ok, L_inv = _batched_factor_inverses(G)
-                    if not ok.all():
-                        return None
+                ok, L_inv = _kernels.cholesky_inverses(G)
+                if not ok.all():
+                    return None
                 for scale, span in zip(scales, spans, strict=True):
                     block = L_inv[:, span, span]
                     norms2 = np.einsum("bij,bij->b", block, block)
@@ -858,114 +916,35 @@ class _Solver:
         self, rows: _Rows, batch: _Batch, exact_later: int
     ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
         """Solve one level in every branch; returns the all-on branch's (dim, rank, directions)."""
-        J, m, n = rows.J, rows.J.shape[0], self.mass.n
-        size = batch.size
+        n = self.mass.n
         mask = self._row_mask(rows, batch)  # (B, m) float or None (every row on)
-        if size <= SMALL_BATCH and rows.singular is None:
-            return self._small(rows, batch, mask)
-        M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
-        d = rows.f - batch.u @ J.T  # (B, m)
-        if mask is not None:
-            M = M * mask[:, :, None]
-            d = d * mask
-            scale = mask @ rows.norms2
-            m_on = mask.sum(axis=1).astype(int)
-        else:
-            scale = np.full(size, rows.norms2.sum())
-            m_on = np.full(size, m)
-        threshold = self.rank_rtol * scale
-        Mt = M.transpose(0, 2, 1)
         if rows.singular is not None:
-            return self._filtered(rows.singular, batch, M, d, threshold, m_on, exact_later)
-        du = np.empty((size, n))
-        dP = np.empty((size, n, n))
-        rank = np.empty(size, dtype=int)
-        todo = np.ones(size, dtype=bool)
-        c = np.where(scale > 0.0, scale, 1.0)  # regulariser of off rows: decoupled, > threshold
-        # Rows independent in the free space: invert the Gram matrix G = M Mᵀ (+ c on off rows).
-        wide = m_on <= batch.free
-        if np.any(wide):
-            idx = np.flatnonzero(wide)
-            G = M[idx] @ Mt[idx]
+            J, m, size = rows.J, rows.J.shape[0], batch.size
+            M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
+            d = rows.f - batch.u @ J.T  # (B, m)
             if mask is not None:
-                G = G + (c[idx, None] * (1.0 - mask[idx]))[:, :, None] * np.eye(m)
-            ok, R_inv = _certified_factor_inverses(G, threshold[idx])
-            if ok.all():  # the usual case: no fancy indexing
-                W = R_inv @ M[idx]  # (b, m, n): G⁻¹ = R⁻ᵀ R⁻¹
-                du[idx] = (W.transpose(0, 2, 1) @ (R_inv @ d[idx][:, :, None]))[:, :, 0]
-                dP[idx] = W.transpose(0, 2, 1) @ W
-                rank[idx] = m_on[idx]
-                todo[idx] = False
-            elif ok.any():
-                good = idx[ok]
-                W = R_inv[ok] @ M[good]
-                du[good] = (W.transpose(0, 2, 1) @ (R_inv[ok] @ d[good][:, :, None]))[:, :, 0]
-                dP[good] = W.transpose(0, 2, 1) @ W
-                rank[good] = m_on[good]
-                todo[good] = False
-        # Rows that take every free degree of freedom: the regularised normal matrix.
-        tall = todo & (m_on > batch.free)
-        if np.any(tall):
-            idx = np.flatnonzero(tall)
-            H = Mt[idx] @ M[idx]
-            I_minus_P = np.zeros((1, n, n)) if batch.P is None else np.eye(n) - batch.P[idx]
-            H = H + c[idx][:, None, None] * I_minus_P
-            ok, R_inv = _certified_factor_inverses(H, threshold[idx])
-            if np.any(ok):
-                good = idx[ok]
-                R_ok = R_inv[ok]
-                rhs = Mt[good] @ d[good][:, :, None]  # (b, n, 1)
-                du[good] = (R_ok.transpose(0, 2, 1) @ (R_ok @ rhs))[:, :, 0]
-                dP[good] = np.eye(n) if batch.P is None else batch.P[good]
-                rank[good] = batch.free[good]
-                todo[good] = False
-        # Everything else: the truncated eigendecomposition of the reference, batched.
-        if todo.any():
-            idx = np.flatnonzero(todo)
-            M_idx = M[idx]
-            sigma, U = np.linalg.eigh(M_idx @ Mt[idx])
-            kept = sigma > threshold[idx, None]
-            inv_sigma = np.where(kept, 1.0 / np.where(kept, sigma, 1.0), 0.0)
-            K = Mt[idx] @ ((U * inv_sigma[:, None, :]) @ U.transpose(0, 2, 1))
-            du[idx] = (K @ d[idx][:, :, None])[:, :, 0]
-            dP[idx] = K @ M_idx
-            rank[idx] = kept.sum(axis=1)
-        batch.u = batch.u + du
-        batch.P = (np.eye(n) - dP) if batch.P is None else batch.P - dP
+                M = M * mask[:, :, None]
+                d = d * mask
+                scale = mask @ rows.norms2
+                m_on = mask.sum(axis=1).astype(int)
+            else:
+                scale = np.full(size, rows.norms2.sum())
+                m_on = np.full(size, m)
+            threshold = self.rank_rtol * scale
+            return self._filtered(rows.singular, batch, M, d, threshold, m_on, exact_later)
+        batch.u, batch.P, rank, m_on = _kernels.level_branches(
+            rows.J,
+            rows.f,
+            rows.norms2,
+            np.ones((1, rows.J.shape[0])) if mask is None else mask,
+            batch.u,
+            np.eye(n)[None] if batch.P is None else batch.P,
+            batch.free,
+            self.rank_rtol,
+        )
         batch.free = batch.free - rank
         a = batch.all_on
         return int(m_on[a]), int(rank[a]), ()
-
-    def _small(
-        self, rows: _Rows, batch: _Batch, mask: np.ndarray | None
-    ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
-        """:meth:`_level` for a few branches: each solved on its own rows with 2-D arrays, where
-        numpy's per-call cost, not arithmetic, is what a batch would pay for."""
-        n = self.mass.n
-        size = batch.size
-        P_all = batch.P
-        u_new = np.empty_like(batch.u)
-        P_new = np.empty((size, n, n))
-        ranks = np.empty(size, dtype=int)
-        dims = np.empty(size, dtype=int)
-        for b in range(size):
-            if mask is None:
-                J, f, norms2 = rows.J, rows.f, rows.norms2
-            else:
-                on = mask[b] > 0.0
-                J, f, norms2 = rows.J[on], rows.f[on], rows.norms2[on]
-            dims[b] = J.shape[0]
-            P = None if P_all is None else P_all[b]
-            if dims[b] == 0:
-                u_new[b], P_new[b], ranks[b] = batch.u[b], _eye(n) if P is None else P, 0
-                continue
-            du, P_b, ranks[b] = _solve_branch(
-                J, f, float(norms2.sum()), batch.u[b], P, int(batch.free[b]), self.rank_rtol
-            )
-            u_new[b], P_new[b] = batch.u[b] + du, P_b
-        batch.u, batch.P, batch.free = u_new, P_new, batch.free - ranks
-        a = batch.all_on
-        return int(dims[a]), int(ranks[a]), ()
 
     def _row_mask(self, rows: _Rows, batch: _Batch) -> np.ndarray | None:
         """Which rows are on in each branch (B, m), or None when every row is on everywhere."""
@@ -1001,33 +980,25 @@ class _Solver:
         h_all = np.where(kept_all, singular.activation(sigmas), 0.0)
         fading_any = ((h_all > 0.0) & (h_all < 1.0)).any(axis=1)  # (B,)
         # Children in chunks (order is free: the torque is their weighted sum): first every branch
-        # with no fading direction (one child each, one batched pass), then each other branch's
-        # children (one batched pass per branch over its on/off patterns).
+        # with no fading direction (one child each), then the fading branches' children; one
+        # compiled pass computes them all.
         parents: list[np.ndarray] = []
         weights_out: list[np.ndarray] = []
-        du_out: list[np.ndarray] = []
-        dP_out: list[np.ndarray] = []
-        rank_out: list[np.ndarray] = []
+        on_out: list[np.ndarray] = []
         all_on_child = -1
         count = 0
 
-        def add(members: np.ndarray, w: np.ndarray, on: np.ndarray, U: np.ndarray,
-                sigma: np.ndarray) -> None:  # fmt: skip
-            """Children of ``members`` (one per row): directions ``on`` (c, r) of U (c, m, r)."""
+        def add(members: np.ndarray, w: np.ndarray, on: np.ndarray) -> None:
+            """Children of ``members`` (one per row) with the directions ``on`` (c, r) kept."""
             nonlocal count
-            inv_sigma = np.where(on, 1.0 / np.where(on, sigma, 1.0), 0.0)
-            Lam = (U * inv_sigma[:, None, :]) @ U.transpose(0, 2, 1)
-            K = M[members].transpose(0, 2, 1) @ Lam
             parents.append(members)
             weights_out.append(w)
-            du_out.append((K @ d[members][:, :, None])[:, :, 0])
-            dP_out.append(K @ M[members])
-            rank_out.append(on.sum(axis=1))
+            on_out.append(on)
             count += len(members)
 
         plain = np.flatnonzero(~fading_any)
         if len(plain):
-            add(plain, np.ones(len(plain)), h_all[plain] == 1.0, Us[plain], sigmas[plain])
+            add(plain, np.ones(len(plain)), h_all[plain] == 1.0)
             if not fading_any[batch.all_on]:
                 all_on_child = int(np.searchsorted(plain, batch.all_on))
         # Fading directions combined exactly per branch: a fixed number, so that the choice does
@@ -1071,7 +1042,7 @@ class _Solver:
             if independent < len(groups):  # surplus directions: the ordered coupling
                 if len(groups) - independent > 1:  # one alone is coupled with nothing: exact
                     self.approximated += len(groups) - independent
-                tail, tail_w = _ordered_atoms(h_groups[independent:])
+                tail, tail_w, _, _ = _ordered_atoms(h_groups[independent:])
                 patterns = np.hstack(
                     [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]
                 )
@@ -1084,26 +1055,22 @@ class _Solver:
             members.append(np.full(len(patterns), b))
             member_weights.append(weights)
             member_on.append(on)
-        if members:  # every fading branch's children in one batched pass
-            index = np.concatenate(members)
-            add(
-                index,
-                np.concatenate(member_weights),
-                np.vstack(member_on),
-                Us[index],
-                sigmas[index],
-            )
+        if members:
+            add(np.concatenate(members), np.concatenate(member_weights), np.vstack(member_on))
         a = batch.all_on
         kept = kept_all[a]
         directions = tuple(zip(sigmas[a][kept].tolist(), h_all[a][kept].tolist(), strict=True))
         result = (int(m_on[a]), int(np.count_nonzero(h_all[a][kept] > 0.0)), directions)
         index = np.concatenate(parents)
-        P = np.broadcast_to(_eye(n), (batch.size, n, n)) if batch.P is None else batch.P
-        batch.u = batch.u[index] + np.concatenate(du_out)
-        batch.P = P[index] - np.concatenate(dP_out)
+        on = np.vstack(on_out)
+        batch.u, batch.P = _kernels.filtered_children(
+            M, d, Us, sigmas, on.astype(float), index, batch.u,
+            np.eye(n)[None] if batch.P is None else batch.P,
+        )  # fmt: skip
         batch.w = batch.w[index] * np.concatenate(weights_out)
-        batch.free = batch.free[index] - np.concatenate(rank_out)
+        batch.free = batch.free[index] - on.sum(axis=1)
         batch.surplus_on = batch.surplus_on[index]
+        batch.atom = batch.atom[index]
         batch.blocks_on = batch.blocks_on[index]
         batch.all_on = all_on_child
         return result
@@ -1196,58 +1163,9 @@ def _certified_factor_inverses(
     """Batched :func:`_certified_factor_inverse`: for SPD matrices G (b, k, k), R⁻¹ of their
     Cholesky factors (b, k, k) and, per matrix, whether every eigenvalue is certainly above
     ``threshold`` (b,). A matrix that is not positive definite fails."""
-    if len(G) <= LAPACK_BATCH:  # few matrices: LAPACK per matrix beats numpy's batched calls
-        R_inv = np.empty_like(G)
-        ok = np.zeros(len(G), dtype=bool)
-        for b in range(len(G)):
-            _, inverse = cholesky_and_inverse(G[b])
-            if inverse is not None:
-                R_inv[b], ok[b] = inverse, True
-            else:
-                R_inv[b] = np.eye(G.shape[1])
-    else:
-        ok, R_inv = _batched_factor_inverses(G)
+    ok, R_inv = _kernels.cholesky_inverses(G)
     norms2 = np.einsum("bij,bij->b", R_inv, R_inv)
     return ok & np.isfinite(norms2) & (norms2 * threshold < 1.0), R_inv
-
-
-def _batched_factor_inverses(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(positive definite (b,), R⁻¹ (b, k, k)) of the Cholesky factors of G (b, k, k)."""
-    ok, R = _batched_cholesky(G)
-    return ok, _lower_triangular_inverses(R)
-
-
-def _batched_cholesky(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cholesky factors of G (b, k, k), column by column vectorised over the batch, and which
-    matrices are positive definite (b,): a failing matrix does not stop the others (numpy's batched
-    cholesky raises for the whole batch); its factor is left with ones on the diagonal."""
-    size, k, _ = G.shape
-    L = np.zeros_like(G)
-    ok = np.ones(size, dtype=bool)
-    for j in range(k):
-        row = L[:, j, :j]  # (b, j)
-        pivot = G[:, j, j] - np.einsum("bi,bi->b", row, row)
-        good = pivot > 0.0
-        ok &= good
-        diagonal = np.sqrt(np.where(good, pivot, 1.0))
-        L[:, j, j] = diagonal
-        if j + 1 < k:
-            below = G[:, j + 1 :, j] - (L[:, j + 1 :, :j] @ row[:, :, None])[:, :, 0]
-            L[:, j + 1 :, j] = below / diagonal[:, None]
-    return ok, L
-
-
-def _lower_triangular_inverses(R: np.ndarray) -> np.ndarray:
-    """R⁻¹ for lower-triangular R (b, k, k) with a positive diagonal, by forward substitution
-    vectorised over the batch: k small steps instead of b LAPACK calls."""
-    k = R.shape[1]
-    X = np.zeros_like(R)
-    diagonal = np.einsum("bii->bi", R)
-    for i in range(k):
-        row = -(R[:, i : i + 1, :i] @ X[:, :i, :])[:, 0, :]  # −Σ_j<i R_ij X_j
-        row[:, i] += 1.0
-        X[:, i, :] = row / diagonal[:, i : i + 1]
-    return X
 
 
 # --------------------------------------------------------------------------------------------------

@@ -288,20 +288,57 @@ def test_plan_demotes_one_block_at_a_time_back_within_the_bound():
     assert roles == ({"a", "b"}, "b", 0.0) and plan.cost() == 12
 
 
-def test_demotion_blend_is_continuous_and_ends_at_the_new_roles():
+def tall_stack(rng: np.random.Generator, n: int, h: list[float]) -> tuple:
+    """A mass matrix and three levels that the one-factorisation path cannot take (the upper
+    levels have more rows than joints): [lock rows, 2-D blocks b0, b1 (h[0], h[1])], [1-D blocks
+    b2.. (h[2:])], [posture]."""
+    A = random_spd(rng, n)
+    top = [Block(rng.normal(size=(n - 2, n)), rng.normal(size=n - 2), 1.0, "lock")]
+    top += [Block(rng.normal(size=(2, n)), rng.normal(size=2), h[i], f"b{i}") for i in (0, 1)]
+    middle = [
+        Block(rng.normal(size=(1, n)), rng.normal(size=1), hi, f"b{i}")
+        for i, hi in enumerate(h[2:], start=2)
+    ]
+    return A, [top, middle, [Block(np.eye(n), rng.normal(size=n), 1.0, "posture")]]
+
+
+@pytest.mark.parametrize("stack", ["one level", "tall", "filtered"])
+def test_demotion_blend_is_the_mixture_of_both_couplings_at_the_cost_of_one(stack):
+    """During a demotion the torque is (1 − λ) τ(before) + λ τ(after), computed as one coupling
+    on the leaves of the first (the second's leaves are among them): no extra work."""
     rng = np.random.default_rng(12)
     h = [0.3, 0.6, 0.45, 0.8, 0.2]
-    A, levels, _, _ = one_level(rng, 7, 5, h)
+    if stack == "one level":
+        A, levels, _, _ = one_level(rng, 7, 5, h)  # the one-factorisation path
+    else:
+        A, levels = tall_stack(rng, 6, h)  # the batched tree
+        if stack == "filtered":  # fading directions above: the tree's branches are regrouped
+            sigma = np.linalg.eigvalsh(
+                levels[0][0].jacobian @ np.linalg.solve(A, levels[0][0].jacobian.T)
+            )
+            band = SingularFilter(
+                sigma_high=float(sigma[1]) * 1.01, sigma_low=float(sigma[0]) * 0.5
+            )
+            levels[0] = FilteredLevel(levels[0], band)
     exact = {"b0", "b1", "b2"}
-    before = solve(A, levels, exact=exact, max_subsets=8).tau
+    first = solve(A, levels, exact=exact, max_subsets=8)
+    before = first.tau
+    if stack != "filtered":
+        assert first.subsets_evaluated == 8 * 3 and first.approximated == 2
     after = solve(A, levels, exact=exact - {"b2"}, max_subsets=8).tau
-    start = solve(A, levels, exact=exact, demoting="b2", demotion_weight=0.0).tau
-    np.testing.assert_array_equal(start, before)
-    middle = solve(A, levels, exact=exact, demoting="b2", demotion_weight=0.25)
-    np.testing.assert_allclose(middle.tau, 0.75 * before + 0.25 * after, rtol=1e-12)
-    assert middle.subsets_evaluated == 8 * 3 + 4 * 4  # both couplings are computed
-    end = solve(A, levels, exact=exact, demoting="b2", demotion_weight=1.0).tau
-    np.testing.assert_allclose(end, after, rtol=1e-12, atol=1e-12)
+    assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # a real change
+    blend = dict(exact=exact, demoting="b2", max_subsets=8)
+    start = solve(A, levels, **blend, demotion_weight=0.0).tau
+    np.testing.assert_allclose(start, before, rtol=1e-13, atol=1e-12)
+    for weight in (0.25, 0.5, 0.9):
+        middle = solve(A, levels, **blend, demotion_weight=weight)
+        expected = (1.0 - weight) * before + weight * after
+        np.testing.assert_allclose(middle.tau, expected, rtol=1e-11, atol=1e-11)
+        assert middle.subsets_evaluated == first.subsets_evaluated
+        # d, e and now the demoting block in the ordered coupling (and any fading directions)
+        assert middle.approximated == first.approximated + 1
+    end = solve(A, levels, **blend, demotion_weight=1.0).tau
+    np.testing.assert_allclose(end, after, rtol=1e-11, atol=1e-11)
 
 
 def test_fading_directions_keep_their_coupling_when_a_block_above_starts_fading():
