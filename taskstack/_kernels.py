@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["cholesky_inverses", "filtered_children", "level_branches", "warm_up"]
+__all__ = ["cholesky_inverses", "filtered_children", "level_branches", "split_nodes", "warm_up"]
 
 
 def warm_up() -> None:
@@ -31,6 +31,7 @@ def warm_up() -> None:
         level_branches(
             rows[:m], np.ones(m), np.ones(m), mask, np.zeros((1, 2)), eye, np.array([2]), 1e-9
         )
+    split_nodes(np.zeros(1), np.ones(1), np.full(3, 0.5), np.arange(3), 0.5)
     filtered_children(
         np.ones((1, 1, 2)), np.ones((1, 1)), np.ones((1, 1, 1)), np.ones((1, 1)), np.ones((1, 1)),
         np.zeros(1, dtype=np.int64), np.zeros((1, 2)), eye,
@@ -493,3 +494,61 @@ def _filtered_children(
                     s -= K[i, k] * M[b, k, j]
                 P_out[c, i, j] = s
     return u_out, P_out
+
+
+def split_nodes(
+    lower: np.ndarray, upper: np.ndarray, h: np.ndarray, role: np.ndarray, weight: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The coupling's nodes after one level: see :func:`_split_nodes` (``role`` int: 0 exact,
+    1 chained, 2 demoting)."""
+    return _split_nodes(_plain(lower), _plain(upper), _plain(h), _plain(role), float(weight))
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_nodes(
+    lower: np.ndarray, upper: np.ndarray, h: np.ndarray, role: np.ndarray, weight: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Cut each node [lower, upper) (N,) by each block j in turn into an "on" piece (first) and
+    an "off" piece: at the fraction h_j of the piece (exact), at U = h_j (chained), or at the
+    blend (1 − λ) · exact + λ · chained of the two lengths (demoting, λ = ``weight``). Empty
+    pieces are dropped, except the first (every block on).
+
+    Returns:
+        each piece's node of origin (P,) int, its interval lower and upper (P,), and which blocks
+        are on in it (P, t) bool.
+    """
+    size, t = lower.shape[0], h.shape[0]
+    parent = np.arange(size)
+    lo = lower.copy()
+    hi = upper.copy()
+    on = np.zeros((size, t), dtype=np.bool_)
+    for j in range(t):
+        new_parent = np.empty(2 * size, dtype=np.int64)
+        new_lo = np.empty(2 * size)
+        new_hi = np.empty(2 * size)
+        new_on = np.empty((2 * size, t), dtype=np.bool_)
+        count = 0
+        for i in range(size):
+            width = hi[i] - lo[i]
+            if role[j] == 0:
+                cut = lo[i] + h[j] * width
+            elif role[j] == 1:
+                cut = min(max(h[j], lo[i]), hi[i])
+            else:
+                cut = (
+                    lo[i]
+                    + (1.0 - weight) * h[j] * width
+                    + weight * min(max(h[j] - lo[i], 0.0), width)
+                )
+            for piece in range(2):
+                a, b = (lo[i], cut) if piece == 0 else (cut, hi[i])
+                if b > a or (i == 0 and piece == 0):
+                    new_parent[count] = parent[i]
+                    new_lo[count] = a
+                    new_hi[count] = b
+                    new_on[count] = on[i]
+                    new_on[count, j] = piece == 0
+                    count += 1
+        parent, lo, hi, on = new_parent[:count], new_lo[:count], new_hi[:count], new_on[:count]
+        size = count
+    return parent, lo, hi, on

@@ -167,8 +167,9 @@ class Controller:
         additive: list[tuple[float, TaskEvaluation]] = []
         evaluated: list[tuple[str, str, float, TaskEvaluation | None]] = []
         moving: list[str] = []
+        moving_levels: list[int] = []  # the level index of each
         dropped = 0  # blocks at h = 0: left out here, counted in the engine's diagnostics
-        for level, row in zip(self.stack.levels, active, strict=True):
+        for k, (level, row) in enumerate(zip(self.stack.levels, active, strict=True)):
             blocks: list[Block] = []
             level_name = str(level.name)
             for item in row:
@@ -186,6 +187,7 @@ class Controller:
                         continue
                     if h < 1.0:
                         moving.append(name)
+                        moving_levels.append(k)
                     blocks.append(
                         Block.trusted(evaluation.jacobian, evaluation.compensated_command, h, name)
                     )
@@ -194,7 +196,7 @@ class Controller:
             )
         try:
             if self.engine == "fast":
-                roles = self._plan.update(moving, t, self._fading)
+                roles = self._plan.update(moving, t, self._fading, moving_levels)
                 result = solve(
                     state.mass,
                     levels,

@@ -116,7 +116,7 @@ Method = Literal["exact", "ordered"]
 #: Relative eigenvalue threshold of the truncated pseudo-inverse (numerical rank, not damping).
 DEFAULT_RANK_RTOL = 1e-9
 #: Default bound on the leaves (ordinary hierarchical solves) of one tick's exact part.
-DEFAULT_MAX_SUBSETS = 256
+DEFAULT_MAX_SUBSETS = 64
 #: Default duration of the blend that demotes an exact block to the ordered coupling, s.
 DEFAULT_DEMOTION_TIME = 0.05
 #: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
@@ -239,7 +239,8 @@ class TransitionRoles(NamedTuple):
 
     Attributes:
         exact: names of the blocks combined independently (exact IDVA among them).
-        demoting: an exact block being moved to the ordered coupling, or None.
+        demoting: an exact block being moved to the ordered coupling (chained), or None; the
+            exact block last in stack order.
         weight: λ in [0, 1] of that move: ``τ = (1 − λ) τ(exact) + λ τ(exact ∖ {demoting})``.
     """
 
@@ -251,19 +252,18 @@ class TransitionRoles(NamedTuple):
 class TransitionPlan:
     """Which transitioning blocks are combined exactly, remembered from tick to tick.
 
-    A block entering transition (0 < h < 1) is made exact if the exact part then stays within
-    ``max_subsets`` leaves, ``2^(e+1) (s+1) ≤ max_subsets`` with e exact and s surplus blocks;
-    otherwise it joins the surplus (ordered coupling, one leaf more per block). It keeps that role
-    until it leaves transition or is demoted: roles change at h = 0 or 1, where every coupling gives
-    the same torque, or by a demotion blended over ``demotion_time`` s.
+    A block entering transition (0 < h < 1) is made *exact* (independent of every other) if the
+    coupling then stays within ``max_subsets`` leaves (:func:`coupling_cost` × φ); otherwise it
+    is *chained* (on iff a shared uniform U < h: one leaf more, spec §3's ordered form). It keeps
+    that role until it leaves transition or is demoted: roles change at h = 0 or 1, where every
+    coupling gives the same torque, or by a demotion blended over ``demotion_time`` s.
 
-    Demotion (when ``update`` is given the time): while the blocks cost more than the bound,
-    ``2^e (s+1) φ > max_subsets`` (surplus blocks entered when it was full), the most recent exact
-    block moves to the ordered coupling, the torque being the blend
-    ``(1 − λ) τ(before) + λ τ(after)`` with λ the cosine step from 0 to 1 over ``demotion_time``;
-    one block at a time, until the cost is within the bound. The blend is one coupling on the
-    leaves of the first (the engine computes it at no extra cost). The torque stays continuous in
-    time, and in every h at each λ.
+    Demotion (when ``update`` is given the time): while the coupling costs more than the bound
+    (chained blocks entered when it was full, or φ grew), the exact block last in stack order
+    becomes chained, the torque being the blend ``(1 − λ) τ(before) + λ τ(after)`` with λ the
+    cosine step from 0 to 1 over ``demotion_time``; one block at a time, until the cost is within
+    the bound. The blend is one coupling on the leaves of the first (no extra work). The torque
+    stays continuous in time, and in every h at each λ.
 
     φ ≥ 1 (``fading`` in :meth:`update`) is the factor by which fading singular directions
     multiply the leaves, measured on the last tick (:meth:`fading_factor`), so that the one bound
@@ -279,6 +279,8 @@ class TransitionPlan:
         self.demotion_time = float(demotion_time)
         self._exact: dict[str, None] = {}
         self._surplus: dict[str, None] = {}
+        self._level: dict[str, int] = {}  # level index of each block in transition
+        self._order: list[str] = []  # the blocks in transition, in stack order
         self._demoting: tuple[str, float] | None = None  # (name, start time)
         self._fading = 1.0
 
@@ -289,7 +291,7 @@ class TransitionPlan:
 
     @property
     def surplus(self) -> frozenset[str]:
-        """Names of the blocks currently in the ordered coupling."""
+        """Names of the blocks currently chained (the ordered coupling)."""
         return frozenset(self._surplus)
 
     @property
@@ -297,37 +299,52 @@ class TransitionPlan:
         """The exact block being demoted to the ordered coupling, or None."""
         return None if self._demoting is None else self._demoting[0]
 
-    def cost(self) -> int:
-        """Leaves of the blocks' coupling, ``2^e (s + 1)``."""
-        return 2 ** len(self._exact) * (len(self._surplus) + 1)
+    def cost(self, exact: Collection[str] | None = None) -> int:
+        """Leaves of the blocks' coupling (:func:`coupling_cost`), with ``exact`` (default: the
+        current ones) exact and the others in transition chained."""
+        exact = self._exact if exact is None else exact
+        counts: dict[int, list[int]] = {}
+        for name in self._order:
+            counts.setdefault(self._level.get(name, 0), [0, 0])[name not in exact] += 1
+        return coupling_cost(counts)
 
     def fading_factor(self, result: EngineResult) -> float:
         """φ ≥ 1 of a tick's result: its leaves over the cost of its blocks' coupling."""
-        if result.transitioning != len(self._exact) + len(self._surplus):
+        if result.transitioning != len(self._order):
             return 1.0  # roles and result disagree (not this plan's tick): no information
         return max(1.0, result.subsets_evaluated / self.cost())
 
     def update(
-        self, moving: Sequence[str], t: float | None = None, fading: float = 1.0
+        self,
+        moving: Sequence[str],
+        t: float | None = None,
+        fading: float = 1.0,
+        levels: Sequence[int] | None = None,
     ) -> TransitionRoles:
         """Forget blocks no longer in transition, place new ones (in the order given, the
         stack's), and with the time ``t`` (s) advance or start a demotion; the roles of this tick.
-        ``fading``: φ of the last tick (:meth:`fading_factor`)."""
+
+        Args:
+            moving: names of the blocks in transition, in stack order.
+            t: the time, s; None: no demotion is started or advanced.
+            fading: φ of the last tick (:meth:`fading_factor`).
+            levels: the level index of each block of ``moving`` (None: all in one level).
+        """
         self._fading = max(1.0, float(fading))
-        if len(self._exact) + len(self._surplus) != len(moving) or not all(
-            name in self._exact or name in self._surplus for name in moving
-        ):
+        if levels is not None:
+            self._level = dict(zip(moving, levels, strict=True))
+        if self._order != list(moving):
             current = set(moving)
             for role in (self._exact, self._surplus):
                 for name in [name for name in role if name not in current]:
                     del role[name]
             if self._demoting is not None and self._demoting[0] not in current:
                 self._demoting = None  # it left transition: nothing left to blend
+            self._order = list(moving)
             for name in moving:
                 if name in self._exact or name in self._surplus:
                     continue
-                e, s = len(self._exact), len(self._surplus)
-                if 2 ** (e + 1) * (s + 1) * self._fading <= self.max_subsets:
+                if self.cost({*self._exact, name}) * self._fading <= self.max_subsets:
                     self._exact[name] = None
                 else:
                     self._surplus[name] = None
@@ -337,12 +354,13 @@ class TransitionPlan:
             if self._demoting is None:
                 if self.cost() * self._fading <= self.max_subsets or not self._exact:
                     return TransitionRoles(frozenset(self._exact))
-                self._demoting = (next(reversed(self._exact)), t)
+                last = [name for name in self._order if name in self._exact][-1]
+                self._demoting = (last, t)
             name, start = self._demoting
             weight = cosine_step((t - start) / self.demotion_time)
             if weight < 1.0:
                 return TransitionRoles(frozenset(self._exact), name, weight)
-            del self._exact[name]  # the blend is over: the block is in the ordered coupling
+            del self._exact[name]  # the blend is over: the block is chained
             self._surplus[name] = None
             self._demoting = None
 
@@ -350,6 +368,8 @@ class TransitionPlan:
         """Forget every role (a new run)."""
         self._exact.clear()
         self._surplus.clear()
+        self._level.clear()
+        self._order.clear()
         self._demoting = None
         self._fading = 1.0
 
@@ -450,45 +470,99 @@ class _Rows:
     f: np.ndarray
     norms2: np.ndarray  # ‖row of J̃‖² (m,)
     singular: SingularFilter | None
-    exact: list[tuple[slice, float]]  # exact transitioning blocks: rows, h
-    surplus: list[tuple[slice, int]]  # surplus blocks: rows, index in the shared draw
+    # Transitioning blocks in stack order: rows, h, role ("exact", "demoting" or "chained").
+    moving: list[tuple[slice, float, str]]
+
+    def count(self, *roles: str) -> int:
+        """Transitioning blocks of this level with one of ``roles``."""
+        return sum(role in roles for _, _, role in self.moving)
+
+
+def coupling_cost(counts: dict[int, Sequence[int]] | Sequence[Sequence[int]]) -> int:
+    """Leaves of the coupling (:class:`_Split`) for ``counts``: per level, in priority order
+    (a dict keyed by level index, or a sequence), its (exact, chained) transitioning blocks, a
+    demoting block counted as exact. Each level multiplies the nodes by 2^exact and adds one per
+    chained block: ``N ← N · 2^e_k + c_k`` from N = 1."""
+    items = [counts[k] for k in sorted(counts)] if isinstance(counts, dict) else counts
+    leaves = 1
+    for exact, chained in items:
+        leaves = leaves * 2**exact + chained
+    return leaves
 
 
 class _Batch:
     """Partial solutions of the branches so far: u (B, n), P (B, n, n) or None (= I for all),
-    weights (B,), free degrees of freedom (B,), surplus blocks on (B, s), the all-on branch."""
+    weights (B,), free degrees of freedom (B,), each branch's node of the coupling (B,) (the
+    U-interval its blocks' pattern stands for, :class:`_Split`), the all-on branch."""
 
-    def __init__(self, n: int, weights: np.ndarray, surplus_on: np.ndarray) -> None:
-        size = len(weights)
-        self.u = np.zeros((size, n))
+    def __init__(self, n: int) -> None:
+        self.u = np.zeros((1, n))
         self.P: np.ndarray | None = None
-        self.w = weights
-        self.free = np.full(size, n)
-        self.surplus_on = surplus_on
-        self.atom = np.arange(size)  # the surplus atom (row of ``surplus_on`` at the root) of each
-        self.all_on = size - 1
-        # Branches with every transitioning block on (any fading directions): their weighted mean
-        # is τ*(F ∪ M), the hierarchy the diagnostics describe.
-        self.blocks_on = np.arange(size) == size - 1
+        self.w = np.ones(1)
+        self.free = np.full(1, n)
+        self.node = np.zeros(1, dtype=int)  # the root: U anywhere in [0, 1)
+        self.all_on = 0
 
     @property
     def size(self) -> int:
         return len(self.w)
 
-    def expand(self, factor: int, weights: np.ndarray) -> None:
-        """Each branch into ``factor`` children (child j of b at b·factor + j) of weight w_b·w_j,
-        ``weights`` (factor,), or w_b·w_bj with ``weights`` (B, factor)."""
-        self.u = np.repeat(self.u, factor, axis=0)
+    def split(self, before: _Split | None, after: _Split) -> None:
+        """Each branch into its node's children in ``after`` (nodes whose parent is the branch's
+        node in ``before``, None: the root), weights times the children's share of the node."""
+        first = np.searchsorted(after.parent, self.node, side="left")
+        counts = np.searchsorted(after.parent, self.node, side="right") - first
+        branch = np.repeat(np.arange(self.size), counts)
+        offsets = np.cumsum(counts) - counts
+        child = first[branch] + np.arange(len(branch)) - offsets[branch]
+        width = (after.upper - after.lower)[child]
+        parent_width = 1.0 if before is None else (before.upper - before.lower)[self.node[branch]]
+        self.all_on = int(offsets[self.all_on])  # the first child of the all-on branch: U = 0
+        self.u = self.u[branch]
         if self.P is not None:
-            self.P = np.repeat(self.P, factor, axis=0)
-        self.w = (self.w[:, None] * weights).ravel()
-        self.free = np.repeat(self.free, factor)
-        self.surplus_on = np.repeat(self.surplus_on, factor, axis=0)
-        self.atom = np.repeat(self.atom, factor)
-        self.all_on = self.all_on * factor + factor - 1
-        self.blocks_on = np.repeat(self.blocks_on, factor) & np.tile(
-            np.arange(factor) == factor - 1, len(self.blocks_on)
-        )
+            self.P = self.P[branch]
+        self.w = self.w[branch] * (width / parent_width)
+        self.free = self.free[branch]
+        self.node = child
+
+
+class _Split(NamedTuple):
+    """The coupling of the transitioning blocks after one level that holds some (spec §3).
+
+    Every pattern of on/off blocks stands for an interval [lower, upper) of one uniform U; its
+    weight is the interval's length. At a level, each node of the level above is cut in turn by
+    each of the level's blocks, in stack order, into an "on" piece (first) and an "off" piece:
+    an *exact* block at the fraction h of the piece (independent of everything else), a *chained*
+    block where U = h (on iff U < h: the ordered coupling with every other chained block, and
+    correlated with the exact ones through the order of the pieces; one node more, not twice as
+    many), a *demoting* block by the blend of the two cuts. Empty pieces are dropped. The node at
+    U = 0 (index 0) has every block on.
+
+    Attributes:
+        parent: index of each node's node at the level above (N,) (0: the root).
+        lower, upper: its interval (N,) each.
+        on: which of the level's transitioning blocks are on (N, t), in ``_Rows.moving`` order.
+    """
+
+    parent: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    on: np.ndarray
+
+
+_ROLE_CODES = {"exact": 0, "chained": 1, "demoting": 2}
+
+
+def _split(above: _Split | None, moving: list[tuple[slice, float, str]], weight: float) -> _Split:
+    """The nodes after a level whose transitioning blocks are ``moving`` (rows, h, role), from
+    the nodes ``above`` (None: the root, [0, 1)); λ = ``weight`` for a demoting block."""
+    if above is None:
+        lower, upper = np.zeros(1), np.ones(1)
+    else:
+        lower, upper = above.lower, above.upper
+    h = np.array([hk for _, hk, _ in moving])
+    role = np.array([_ROLE_CODES[r] for _, _, r in moving])
+    return _Split(*_kernels.split_nodes(lower, upper, h, role, weight))
 
 
 _MASKS: dict[int, np.ndarray] = {}
@@ -507,29 +581,10 @@ def _subset_weights(h: np.ndarray) -> np.ndarray:
     return np.prod(np.where(masks, h, 1.0 - h), axis=1)
 
 
-def _blended_weights(h: np.ndarray, j: int, on: np.ndarray) -> np.ndarray:
-    """Weights (B, 2^len(h)) of the patterns of :func:`_subset_masks` in each of B branches: the
-    items independent with activations h, except item j, on with probability ``on`` (B,)."""
-    masks = _subset_masks(len(h))
-    factors = np.where(masks, h, 1.0 - h)
-    factors[:, j] = 1.0
-    return factors.prod(axis=1)[None, :] * np.where(masks[:, j], on[:, None], 1.0 - on[:, None])
-
-
-class _Atoms(NamedTuple):
-    """The ordered coupling's atoms: on-patterns (k, s), weights (k,), and the interval
-    [lower, upper) of the shared uniform U that each stands for (k,) each."""
-
-    patterns: np.ndarray
-    weights: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-
-
-def _ordered_atoms(h: np.ndarray) -> _Atoms:
+def _ordered_atoms(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ordered coupling of items with activations h (s,): one shared uniform U, item i on iff
-    U < h_i. Zero-weight atoms are dropped but the all-on pattern is kept (last). With no item:
-    one atom, U anywhere in [0, 1)."""
+    U < h_i. Returns the on-patterns (k, s) and their weights (k,), zero-weight atoms dropped but
+    the all-on pattern kept (last)."""
     s = len(h)
     order = np.argsort(-h, kind="stable")
     h_sorted = np.concatenate(([1.0], h[order], [0.0]))
@@ -539,17 +594,7 @@ def _ordered_atoms(h: np.ndarray) -> _Atoms:
         patterns[k, order[:k]] = True
     keep = weights > 0.0
     keep[-1] = True
-    return _Atoms(patterns[keep], weights[keep], h_sorted[1:][keep], h_sorted[:-1][keep])
-
-
-def _demoted_on(h: float, weight: float, atoms: _Atoms) -> np.ndarray:
-    """P(a demoting block is on | surplus atom) for each atom (k,), blended with λ = ``weight``
-    between independence (h) and the ordered coupling it is moving to (on iff U < h, i.e. the
-    part of the atom's U-interval below h). Averaged over the atoms it is h for every λ."""
-    width = atoms.upper - atoms.lower
-    inside = np.clip(h - atoms.lower, 0.0, width) / np.where(width > 0.0, width, 1.0)
-    ordered = np.where(width > 0.0, inside, (h > atoms.lower).astype(float))
-    return (1.0 - weight) * h + weight * ordered
+    return patterns[keep], weights[keep]
 
 
 class _Solver:
@@ -571,17 +616,14 @@ class _Solver:
         self.approximated = 0
         self.transitioning = 0
         self.dropped = 0
-        # The exact block being demoted: (level, index in that level's ``exact``), its h and λ.
-        self.demoting_at: tuple[int, int] | None = None
-        self.demoting_h = 0.0
-        self.demotion_weight = float(demotion_weight)
+        self.demotion_weight = float(demotion_weight)  # λ of the demoting block, if any
         self._classify(method, exact, demoting if demotion_weight > 0.0 else None)
 
     def _classify(
         self, method: Method, exact: Collection[str] | None, demoting: str | None
     ) -> None:
-        """Whiten the active rows of every level; split transitioning blocks into exact and
-        surplus; find the demoting block among the exact ones."""
+        """Whiten the active rows of every level; give each transitioning block its role in the
+        coupling (exact, chained or demoting)."""
         whiten = self.mass.whitening  # L⁻¹
         moving: list[tuple[int, int, Block]] = []
         for k, level in enumerate(self.levels):
@@ -591,18 +633,29 @@ class _Solver:
                 elif block.activation == 0.0:
                     self.dropped += 1
         self.transitioning = len(moving)
-        roles: dict[tuple[int, int], bool] = {}  # True: exact
+        roles: dict[tuple[int, int], str] = {}
         if method == "ordered":
-            roles = {(k, i): False for k, i, _ in moving}
-        elif exact is None:
-            e = s = 0
+            roles = {(k, i): "chained" for k, i, _ in moving}
+        elif exact is None:  # in stack order, exact while the whole coupling fits the bound
+            counts: dict[int, list[int]] = {}
+            for k, _, _ in moving:
+                counts.setdefault(k, [0, 0])[1] += 1
             for k, i, _ in moving:
-                roles[(k, i)] = 2 ** (e + 1) * (s + 1) <= self.max_subsets
-                e, s = (e + 1, s) if roles[(k, i)] else (e, s + 1)
+                counts[k][0] += 1
+                counts[k][1] -= 1
+                if coupling_cost(counts) <= self.max_subsets:
+                    roles[(k, i)] = "exact"
+                else:
+                    counts[k][0] -= 1
+                    counts[k][1] += 1
+                    roles[(k, i)] = "chained"
         else:
             for k, i, block in moving:
-                roles[(k, i)] = block.name in exact
-        surplus_h: list[float] = []
+                roles[(k, i)] = "exact" if block.name in exact else "chained"
+            last_exact = [(k, i) for k, i, _ in moving if roles[(k, i)] == "exact"]
+            for k, i, block in moving:  # the demoting block: the last exact one in stack order
+                if block.name == demoting and last_exact and last_exact[-1] == (k, i):
+                    roles[(k, i)] = "demoting"
         self.rows: list[_Rows | None] = []
         # Every active row of every level, stacked and whitened at once; levels take slices.
         actives = [
@@ -638,42 +691,42 @@ class _Solver:
                 norms2_all[here],
                 getattr(self.levels[k], "singular", None),
                 [],
-                [],
             )
             start = 0
             for i, block in active:
                 span = slice(start, start + block.dim)
                 start = span.stop
                 if (k, i) in roles:
-                    if roles[(k, i)]:
-                        if demoting is not None and block.name == demoting:
-                            self.demoting_at = (k, len(rows.exact))
-                            self.demoting_h = block.activation
-                        rows.exact.append((span, block.activation))
-                    else:
-                        rows.surplus.append((span, len(surplus_h)))
-                        surplus_h.append(block.activation)
+                    rows.moving.append((span, block.activation, roles[(k, i)]))
             self.rows.append(rows)
-        self.surplus_h = np.array(surplus_h)
-        coupled = len(surplus_h) + (self.demoting_at is not None)  # in the ordered coupling
-        self.approximated = coupled if coupled > 1 else 0
-
-    def _demoted_on(self, coupling: _Atoms) -> np.ndarray:
-        """P(the demoting block is on | surplus atom), per atom of ``coupling``."""
-        return _demoted_on(self.demoting_h, self.demotion_weight, coupling)
+        # Blocks not combined independently: chained ones (and one being demoted) when they are
+        # correlated with anything — another chained block or an exact one.
+        coupled = sum(role != "exact" for role in roles.values())
+        self.approximated = coupled if coupled > 1 or (coupled and coupled < len(roles)) else 0
+        # The coupling's nodes after each level with transitioning blocks.
+        self.splits: list[_Split | None] = []
+        above: _Split | None = None
+        for rows in self.rows:
+            if rows is not None and rows.moving:
+                above = _split(above, rows.moving, self.demotion_weight)
+                self.splits.append(above)
+            else:
+                self.splits.append(None)
+        self.leaves = above  # the last split (None: no block in transition)
 
     def run(self) -> EngineResult:
         fused = self._fused()
         if fused is not None:
             return fused
         n = self.mass.n
-        coupling = _ordered_atoms(self.surplus_h)
-        batch = _Batch(n, coupling.weights, coupling.patterns)
-        on = None if self.demoting_at is None else self._demoted_on(coupling)
+        batch = _Batch(n)
         exact_below = list(
-            itertools.accumulate([len(r.exact) if r else 0 for r in self.rows][::-1])
+            itertools.accumulate(
+                [r.count("exact", "demoting") if r else 0 for r in self.rows][::-1]
+            )
         )[::-1]
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
+        above: _Split | None = None
         for k, rows in enumerate(self.rows):
             if rows is None:
                 diagnostics.append((0, 0, ()))
@@ -681,20 +734,21 @@ class _Solver:
             if not batch.free.any():  # no degree of freedom left in any branch: nothing to solve
                 diagnostics.append((rows.J.shape[0], 0, ()))
                 continue
-            if rows.exact:
-                h = np.array([hk for _, hk in rows.exact])
-                if on is not None and self.demoting_at[0] == k:
-                    batch.expand(
-                        2 ** len(h), _blended_weights(h, self.demoting_at[1], on[batch.atom])
-                    )
-                else:
-                    batch.expand(2 ** len(h), _subset_weights(h))
+            split = self.splits[k]
+            mask = None
+            if split is not None:
+                batch.split(above, split)
+                above = split
+                mask = np.ones((batch.size, rows.J.shape[0]))
+                on = split.on[batch.node]
+                for j, (span, _, _) in enumerate(rows.moving):
+                    mask[:, span] = on[:, j : j + 1]
             later = int(exact_below[k + 1]) if k + 1 < len(exact_below) else 0
-            diagnostics.append(self._level(rows, batch, later))
+            diagnostics.append(self._level(rows, batch, later, mask))
         if batch.size == 1:
             u_all = batch.u[0]
-        else:
-            on = batch.w * batch.blocks_on
+        else:  # every transitioning block on (any fading directions): the node at U = 0
+            on = batch.w * (batch.node == 0) if above is not None else batch.w
             u_all = on @ batch.u / on.sum()
         return self._result(batch.w @ batch.u, u_all, diagnostics, batch.size)
 
@@ -747,32 +801,23 @@ class _Solver:
         n = self.mass.n
         if sum(rows[k].J.shape[0] for k in present[:-1]) > n:
             return None  # the all-on branch's upper levels cannot all be full rank
-        if not len(self.surplus_h) and not any(rows[k].exact for k in present):
+        leaves = self.leaves
+        if leaves is None:
             return self._fused_plain(present)
-        # Branches: the surplus atoms × every pattern of the exact blocks, all-on last.
-        exact = [(k, span, h) for k in present for span, h in rows[k].exact]
-        coupling = _ordered_atoms(self.surplus_h)
-        atoms, atom_w = coupling.patterns, coupling.weights
-        patterns = _subset_masks(len(exact))
-        if not exact:
-            weights = atom_w
-        elif self.demoting_at is None:
-            weights = np.outer(atom_w, _subset_weights(np.array([h for _, _, h in exact]))).ravel()
-        else:
-            k_x, j_x = self.demoting_at
-            g_x = sum(len(rows[k].exact) for k in present if k < k_x) + j_x
-            on = self._demoted_on(coupling)
-            h_exact = np.array([h for _, _, h in exact])
-            weights = (atom_w[:, None] * _blended_weights(h_exact, g_x, on)).ravel()
+        # Branches: the coupling's leaves; each level's rows on by the leaf's node at that level.
+        weights = leaves.upper - leaves.lower
         size = len(weights)
         level_masks: dict[int, np.ndarray] = {}
-        for g, (k, span, _) in enumerate(exact):
-            mask = level_masks.setdefault(k, np.ones((size, rows[k].J.shape[0])))
-            mask[:, span] = np.tile(patterns[:, g], len(atoms))[:, None]
-        for k in present:
-            for span, index in rows[k].surplus:
-                mask = level_masks.setdefault(k, np.ones((size, rows[k].J.shape[0])))
-                mask[:, span] = np.repeat(atoms[:, index], len(patterns))[:, None]
+        node = np.arange(size)
+        for k in reversed(present):
+            split = self.splits[k]
+            if split is None:
+                continue
+            mask = level_masks[k] = np.ones((size, rows[k].J.shape[0]))
+            on = split.on[node]
+            for j, (span, _, _) in enumerate(rows[k].moving):
+                mask[:, span] = on[:, j : j + 1]
+            node = split.parent[node]
         last = present[-1]
         top = present[:-1]
         on_top = sum(
@@ -870,8 +915,8 @@ class _Solver:
                     return None
                 rhs = M.transpose(0, 2, 1) @ d[:, :, None]
                 u = u + (R_inv.transpose(0, 2, 1) @ (R_inv @ rhs))[:, :, 0]
-            diagnostics[last] = (level.J.shape[0], int(free_after_top[-1]), ())
-        return self._result(weights @ u, u[-1], diagnostics, size)
+            diagnostics[last] = (level.J.shape[0], int(free_after_top[0]), ())
+        return self._result(weights @ u, u[0], diagnostics, size)  # leaf 0: every block on
 
     def _fused_plain(self, present: list[int]) -> EngineResult | None:
         """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only."""
@@ -913,11 +958,11 @@ class _Solver:
 
     # -- one level ------------------------------------------------------------------------------
     def _level(
-        self, rows: _Rows, batch: _Batch, exact_later: int
+        self, rows: _Rows, batch: _Batch, exact_later: int, mask: np.ndarray | None
     ) -> tuple[int, int, tuple[tuple[float, float], ...]]:
-        """Solve one level in every branch; returns the all-on branch's (dim, rank, directions)."""
+        """Solve one level in every branch, its rows on where ``mask`` (B, m) is 1 (None: every
+        row); returns the all-on branch's (dim, rank, directions)."""
         n = self.mass.n
-        mask = self._row_mask(rows, batch)  # (B, m) float or None (every row on)
         if rows.singular is not None:
             J, m, size = rows.J, rows.J.shape[0], batch.size
             M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
@@ -945,21 +990,6 @@ class _Solver:
         batch.free = batch.free - rank
         a = batch.all_on
         return int(m_on[a]), int(rank[a]), ()
-
-    def _row_mask(self, rows: _Rows, batch: _Batch) -> np.ndarray | None:
-        """Which rows are on in each branch (B, m), or None when every row is on everywhere."""
-        if not rows.exact and not rows.surplus:
-            return None
-        size, m = batch.size, rows.J.shape[0]
-        mask = np.ones((size, m))
-        if rows.exact:
-            patterns = _subset_masks(len(rows.exact))
-            tiled = np.tile(patterns, (size // len(patterns), 1))
-            for j, (span, _) in enumerate(rows.exact):
-                mask[:, span] = tiled[:, j : j + 1]
-        for span, index in rows.surplus:
-            mask[:, span] = batch.surplus_on[:, index : index + 1]
-        return mask
 
     def _filtered(
         self,
@@ -1042,7 +1072,7 @@ class _Solver:
             if independent < len(groups):  # surplus directions: the ordered coupling
                 if len(groups) - independent > 1:  # one alone is coupled with nothing: exact
                     self.approximated += len(groups) - independent
-                tail, tail_w, _, _ = _ordered_atoms(h_groups[independent:])
+                tail, tail_w = _ordered_atoms(h_groups[independent:])
                 patterns = np.hstack(
                     [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]
                 )
@@ -1069,9 +1099,7 @@ class _Solver:
         )  # fmt: skip
         batch.w = batch.w[index] * np.concatenate(weights_out)
         batch.free = batch.free[index] - on.sum(axis=1)
-        batch.surplus_on = batch.surplus_on[index]
-        batch.atom = batch.atom[index]
-        batch.blocks_on = batch.blocks_on[index]
+        batch.node = batch.node[index]
         batch.all_on = all_on_child
         return result
 

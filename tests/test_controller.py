@@ -225,19 +225,24 @@ def test_work_bound_in_closed_loop_is_reported():
 
 
 def test_demotion_changes_the_torque_continuously_in_time():
-    """Five joints in their limit buffers at a fixed state (fixed h), bound 4: the plan demotes
-    exact blocks one at a time over demotion_time; the torque moves continuously from the first
-    roles' value to the last ones', no faster than the blend's cosine step allows."""
+    """Two joints in their limit buffers at a fixed state (fixed h), bound 4: both exact (2^2 = 4
+    leaves). Three more limits are inserted at once (a one-tick ramp) and enter chained (4 + 3 =
+    7 leaves): the plan demotes the exact blocks one at a time over demotion_time; the torque
+    moves continuously from the first roles' value to the last ones'."""
     from taskstack.engine import DEFAULT_DEMOTION_TIME
     from taskstack.tasks import JointLimits, Orientation, Position
 
     robot = load("panda")
     q = np.array(robot.home_q)
     names = Controller(robot, Stack([[JointPosture()]])).model.joint_names
-    upper = {names[i]: float(q[i] + 0.05 + 0.01 * i) for i in range(5)}  # inside each buffer
+    upper = {name: float(q[i] + 0.05 + 0.013 * i) for i, name in enumerate(names)}  # in buffer
+    first = {names[i]: upper[names[i]] for i in (0, 2)}
+    # (With joints 0, 1 first and 2, 3, 4 later the couplings happen to give the same torque at
+    # this state; these do not.)
+    later = {names[i]: upper[names[i]] for i in (1, 3, 5)}
     stack = Stack(
         [
-            Level([JointLimits(upper=upper, buffer=0.15)], name="limits"),
+            Level([JointLimits(upper=first, buffer=0.15, name="limits a")], name="limits"),
             Level([Orientation(robot.tool_frame)], name="orientation"),
             Level([Position(robot.tool_frame)], name="position"),
             Level([JointPosture()], name="posture"),
@@ -245,10 +250,15 @@ def test_demotion_changes_the_torque_continuously_in_time():
     )
     controller = Controller(robot, stack, max_subsets=4)
     dq = np.zeros(len(q))
-    dt, taus, demoting = 0.002, [], []
-    for k in range(200):
+    dt = 0.002
+    assert controller.compute(q, dq, 0.0).engine.subsets_evaluated == 4
+    later_limits = JointLimits(upper=later, buffer=0.15, name="limits b")
+    stack.insert(later_limits, "limits", over=dt / 2, at=dt)  # fully in from t = 2 dt
+    controller.compute(q, dq, dt)
+    taus, demoting = [], []
+    for k in range(2, 200):
         record = controller.compute(q, dq, k * dt)
-        assert record.engine.transitioning == 5
+        assert record.engine.transitioning == 5 and record.engine.subsets_evaluated <= 7
         taus.append(record.tau)
         demoting.append(controller.transition_plan.demoting is not None)
     taus = np.array(taus)
@@ -256,9 +266,9 @@ def test_demotion_changes_the_torque_continuously_in_time():
     total = np.abs(taus[-1] - taus[0]).max()
     assert total > 1e-3  # the coupling did change the torque
     steps = np.abs(np.diff(taus, axis=0)).max(axis=1)
-    # Each blend moves by at most its own (before − after) at slope π/2 per demotion_time.
-    assert steps.max() <= 1.5 * total * (np.pi / 2) * dt / DEFAULT_DEMOTION_TIME
-    # All five in the ordered coupling: m + 1 = 6 leaves, the least a coupling exact at the vertices
-    # of the h-cube can cost (the bound, 4, is below it: the plan goes as far as it can).
+    # Two blends of demotion_time each, a cosine step: no step near a jump of the total change.
+    assert steps.max() <= 2.0 * total * (np.pi / 2) * dt / DEFAULT_DEMOTION_TIME
+    # All five chained: m + 1 = 6 leaves, the least a coupling exact at the vertices of the h-cube
+    # can cost (the bound, 4, is below it: the plan goes as far as it can).
     plan = controller.transition_plan
     assert plan.exact == frozenset() and plan.cost() == 6

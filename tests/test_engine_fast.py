@@ -127,9 +127,9 @@ def test_bound_reached_is_reported_and_bounded():
     h = [0.3, 0.6, 0.45, 0.8, 0.2]
     A, levels, _, _ = one_level(rng, 7, 5, h)
     result = solve(A, levels, max_subsets=8)
-    # 3 exact (2^3 = 8 leaves), the 4th and 5th in the ordered coupling: 8 × 3 leaves at most.
-    assert result.approximated == 2 and result.transitioning == 5
-    assert result.subsets_evaluated <= 8 * 3
+    # 2 exact and 3 chained: 2^2 + 3 = 7 leaves (a third exact block would make 2^3 + 2 = 10).
+    assert result.approximated == 3 and result.transitioning == 5
+    assert result.subsets_evaluated == 7
     exact = solve(A, levels, max_subsets=32)
     assert exact.approximated == 0 and exact.subsets_evaluated == 32
     reference = engine_reference.solve(A, levels)
@@ -139,46 +139,55 @@ def test_bound_reached_is_reported_and_bounded():
     assert 0.0 < error < 0.2
 
 
-def test_bound_is_exact_at_the_vertices_and_for_one_surplus_block():
-    """At every vertex of the h-cube the draw is deterministic; one surplus block alone is coupled
-    with nothing, so it is exact too."""
+def test_bound_is_exact_at_the_vertices_and_reports_every_chained_block():
+    """At every vertex of the h-cube the draw is deterministic, so any coupling is exact there.
+    A chained block is correlated with the exact ones (through the order of their pieces of U):
+    reported, even alone; chained blocks alone (no exact one) are exact when there is one."""
     rng = np.random.default_rng(6)
     A, levels, _, _ = one_level(rng, 6, 4, [0.5] * 4)
+    plan = {"b0", "b1"}  # b2, b3 chained
     for vertex in itertools.product((0.0, 1.0), repeat=2):
-        h = [0.3, 0.7, *vertex]
-        lv = with_h(levels, h)
-        bounded = solve(A, lv, max_subsets=4)
+        lv = with_h(levels, [0.3, 0.7, *vertex])
+        bounded = solve(A, lv, exact=plan)
         assert relative(bounded.tau, engine_reference.solve(A, lv).tau) <= RTOL
     lv = with_h(levels, [0.3, 0.7, 0.4, 1.0])
-    bounded = solve(A, lv, max_subsets=4)  # 2 exact + 1 surplus
-    assert bounded.approximated == 0
-    assert relative(bounded.tau, engine_reference.solve(A, lv).tau) <= RTOL
+    bounded = solve(A, lv, exact=plan)  # 2 exact + 1 chained: 2^2 + 1 leaves
+    assert bounded.approximated == 1 and bounded.subsets_evaluated == 5
+    assert relative(bounded.tau, engine_reference.solve(A, lv).tau) > 1e-6
+    lv = with_h(levels, [1.0, 1.0, 0.4, 1.0])
+    alone = solve(A, lv, exact=set())  # one chained block and nothing else: independent
+    assert alone.approximated == 0
+    assert relative(alone.tau, engine_reference.solve(A, lv).tau) <= RTOL
 
 
 def test_bound_keeps_the_torque_continuous_in_every_h():
     """Sweep each activation through (0, 1) with the others fixed, over the bound: the torque is
-    affine in each h separately (as exact IDVA is), so its second differences vanish, and it meets
-    the exact value where the swept h reaches 0 or 1 and the rest is at a vertex."""
+    continuous (refining the grid shrinks the largest step: no jump) and piecewise affine in each
+    h, with kinks only where a chained cut crosses the end of a piece of U; an approximated block
+    at h = 0 is exactly absent."""
     rng = np.random.default_rng(7)
     h0 = [0.35, 0.6, 0.25, 0.7, 0.5]
     A, levels, _, _ = one_level(rng, 7, 5, h0)
     plan_exact = {"b0", "b1"}  # a plan: b0, b1 exact; b2..b4 in the ordered coupling
-    grid = np.linspace(0.0, 1.0, 41)
-    for j in range(5):
+
+    def sweep(j: int, points: int) -> np.ndarray:
         taus = []
-        for value in grid:
+        for value in np.linspace(0.0, 1.0, points):
             h = list(h0)
             h[j] = float(value)
             taus.append(solve(A, with_h(levels, h), exact=plan_exact, max_subsets=4).tau)
-        taus = np.array(taus)
-        scale = np.abs(taus).max()
-        steps = np.abs(np.diff(taus, axis=0)).max()
-        assert steps <= 0.2 * scale  # no jump: 40 steps of a bounded slope
-        if j < 2:  # exact blocks: affine in their own h
-            assert np.abs(np.diff(taus, 2, axis=0)).max() <= 1e-9 * scale
-        else:  # surplus blocks: piecewise affine (kinks where the order of the h changes)
-            kinks = np.abs(np.diff(taus, 2, axis=0)).max(axis=1) > 1e-9 * scale
-            assert np.count_nonzero(kinks) <= 2 * 3  # at most one kink per other surplus h
+        return np.array(taus)
+
+    for j in range(5):
+        coarse, fine = sweep(j, 41), sweep(j, 161)
+        scale = np.abs(fine).max()
+        steps_coarse = np.abs(np.diff(coarse, axis=0)).max()
+        steps_fine = np.abs(np.diff(fine, axis=0)).max()
+        assert steps_coarse <= 0.2 * scale
+        assert steps_fine <= 0.3 * steps_coarse  # 4× finer grid, ~4× smaller steps: no jump
+        # Piecewise affine: the kinks are few (one per breakpoint of U the swept h crosses).
+        kinks = np.abs(np.diff(fine, 2, axis=0)).max(axis=1) > 1e-9 * scale
+        assert np.count_nonzero(kinks) <= 2 * 8
     # An approximated block at h = 0 is exactly absent.
     h = list(h0)
     h[4] = 0.0
@@ -193,19 +202,21 @@ def test_bound_keeps_the_torque_continuous_in_every_h():
 
 
 def test_bound_error_against_the_exact_form():
-    """What the ordered coupling costs, measured: over random stacks and activations, the
-    relative torque error of 2 exact + 3 surplus blocks against exact IDVA (reported in
+    """What the chained coupling costs, measured: over random stacks and activations, the
+    relative torque error of 2 exact + 3 chained blocks against exact IDVA (reported in
     docs/performance.md)."""
     errors = []
     for seed in range(20):
         rng = np.random.default_rng(1000 + seed)
         h = list(rng.uniform(0.05, 0.95, size=5))
         A, levels, _, _ = one_level(rng, 7, 5, h)
-        bounded = solve(A, levels, max_subsets=4)
+        bounded = solve(A, levels, exact={"b0", "b1"})
         assert bounded.approximated == 3
         errors.append(relative(bounded.tau, engine_reference.solve(A, levels).tau))
-    # measured: median 0.048, max 0.57 (random, strongly conflicting 1-D blocks at one level)
-    assert 0.0 < float(np.median(errors)) < 0.1 and max(errors) < 1.0
+    # measured: median 0.17, max 0.84 (random, strongly conflicting 1-D blocks at one level; the
+    # product coupling it replaced, chained blocks independent of the exact ones at 2^e (s + 1)
+    # leaves instead of 2^e + s: median 0.048, max 0.57)
+    assert 0.0 < float(np.median(errors)) < 0.3 and max(errors) < 1.0
 
 
 def test_no_hang_with_many_fading_directions_and_blocks():
@@ -233,9 +244,10 @@ def test_no_hang_with_many_fading_directions_and_blocks():
     result = solve(A, levels)
     elapsed = time.perf_counter() - start
     assert np.all(np.isfinite(result.tau)) and result.approximated > 0
-    # The exponential part is bounded (2^8 = DEFAULT_MAX_SUBSETS); the 12 surplus blocks and the
-    # surplus directions add linear factors (measured: 17 203 solves, about 2 s here).
-    assert DEFAULT_MAX_SUBSETS == 256 and result.subsets_evaluated <= 20_000
+    # The blocks' coupling is bounded (2^5 + 15 chained = 47 leaves for DEFAULT_MAX_SUBSETS =
+    # 64); the fading directions multiply each branch by their ordered coupling (measured: 10 633
+    # solves, 0.7 s here). In the controller the plan's fading factor makes blocks demote instead.
+    assert DEFAULT_MAX_SUBSETS == 64 and result.subsets_evaluated <= 12_000
     assert elapsed < 60.0  # a hang guard, not a benchmark
 
 
@@ -252,7 +264,7 @@ def test_plan_roles_stick_while_in_transition():
     assert plan.surplus == {"d", "e"}
     # "a" leaves: "d" and "e" keep their role (a promotion would jump); a newcomer takes the room.
     assert plan.update(["b", "c", "d", "e"]).exact == {"b", "c"}
-    assert plan.update(["b", "c", "d", "e", "f"]).exact == {"b", "c"}  # 2^3 · 3 > 8: surplus
+    assert plan.update(["b", "c", "d", "e", "f"]).exact == {"b", "c"}  # 2^3 + 2 > 8: chained
     assert plan.surplus == {"d", "e", "f"}
     assert plan.update([]).exact == frozenset() and plan.surplus == frozenset()
     assert plan.update(["x"]).exact == {"x"}
@@ -267,25 +279,33 @@ def test_plan_roles_stick_while_in_transition():
 
 
 def test_plan_demotes_one_block_at_a_time_back_within_the_bound():
-    """Five blocks with a bound of 8: a, b, c exact and d, e surplus cost 2^3 · 3 = 24 leaves. With
-    the time, the plan blends the most recent exact block into the ordered coupling over
-    demotion_time, then the next, until 2^e (s + 1) ≤ 8."""
+    """Bound 8: a, b, c exact (2^3 = 8 leaves); four more enter chained (8 + 4 = 12). With the
+    time, the plan blends the exact block last in stack order into the chained coupling over
+    demotion_time, then the next, until 2^e + s ≤ 8."""
     plan = TransitionPlan(max_subsets=8, demotion_time=0.1)
-    moving = ["a", "b", "c", "d", "e"]
+    assert plan.update(["a", "b", "c"], t=0.0).exact == {"a", "b", "c"} and plan.cost() == 8
+    moving = ["a", "b", "c", "d", "e", "f", "g"]
     roles = plan.update(moving, t=0.0)
+    assert plan.surplus == {"d", "e", "f", "g"} and plan.cost() == 12
     assert roles.exact == {"a", "b", "c"} and roles.demoting == "c" and roles.weight == 0.0
     assert plan.update(moving, t=0.05).weight == pytest.approx(0.5)
-    roles = plan.update(moving, t=0.1)  # c done; b starts (2^2 · 4 = 16 > 8)
+    roles = plan.update(moving, t=0.1)  # c done: 4 + 5 = 9 > 8, b starts
     assert roles.exact == {"a", "b"} and roles.demoting == "b" and roles.weight == 0.0
-    roles = plan.update(moving, t=0.2)  # b done; 2 · 5 = 10 > 8: a starts
-    assert roles.exact == {"a"} and roles.demoting == "a"
-    roles = plan.update(moving, t=0.3)  # a done: 1 · 6 = 6 ≤ 8
-    assert roles == (frozenset(), None, 0.0) and plan.cost() == 6
+    roles = plan.update(moving, t=0.2)  # b done: 2 + 6 = 8
+    assert roles == ({"a"}, None, 0.0) and plan.cost() == 8
+    # Blocks at lower levels are multiplied by the exact ones above: N ← N 2^e_k + c_k.
+    plan = TransitionPlan(max_subsets=64)
+    plan.update(["a", "b", "x"], levels=[0, 0, 1])
+    assert plan.exact == {"a", "b", "x"} and plan.cost() == 8
+    plan = TransitionPlan(max_subsets=6)
+    plan.update(["a", "b", "x"], levels=[0, 1, 1])  # a exact (2 · 1 + 2 = 4), b (2 · 2 + 1 = 5)
+    assert plan.exact == {"a", "b"} and plan.cost() == 5
     # A block being demoted that leaves transition ends its blend (it is at h = 0 or 1).
     plan = TransitionPlan(max_subsets=8, demotion_time=0.1)
+    plan.update(["a", "b", "c"], t=0.0)
     assert plan.update(moving, t=0.0).demoting == "c"
-    roles = plan.update(["a", "b", "d", "e"], t=0.05)  # still 2^2 · 3 = 12 > 8: the next one
-    assert roles == ({"a", "b"}, "b", 0.0) and plan.cost() == 12
+    roles = plan.update(["a", "b", "d", "e", "f", "g"], t=0.05)  # 4 + 4 = 8: within the bound
+    assert roles == ({"a", "b"}, None, 0.0) and plan.cost() == 8
 
 
 def tall_stack(rng: np.random.Generator, n: int, h: list[float]) -> tuple:
@@ -303,9 +323,10 @@ def tall_stack(rng: np.random.Generator, n: int, h: list[float]) -> tuple:
 
 
 @pytest.mark.parametrize("stack", ["one level", "tall", "filtered"])
-def test_demotion_blend_is_the_mixture_of_both_couplings_at_the_cost_of_one(stack):
-    """During a demotion the torque is (1 − λ) τ(before) + λ τ(after), computed as one coupling
-    on the leaves of the first (the second's leaves are among them): no extra work."""
+def test_demotion_blend_goes_continuously_from_one_coupling_to_the_other_at_the_cost_of_one(stack):
+    """During a demotion the demoting block's cut moves from the exact one to the chained one
+    with λ: the torque is τ(before) at λ = 0, τ(after) at λ = 1, continuous in λ between, and
+    computed on the first coupling's leaves (no extra work)."""
     rng = np.random.default_rng(12)
     h = [0.3, 0.6, 0.45, 0.8, 0.2]
     if stack == "one level":
@@ -321,24 +342,30 @@ def test_demotion_blend_is_the_mixture_of_both_couplings_at_the_cost_of_one(stac
             )
             levels[0] = FilteredLevel(levels[0], band)
     exact = {"b0", "b1", "b2"}
-    first = solve(A, levels, exact=exact, max_subsets=8)
+    first = solve(A, levels, exact=exact, max_subsets=4096)
     before = first.tau
     if stack != "filtered":
-        assert first.subsets_evaluated == 8 * 3 and first.approximated == 2
-    after = solve(A, levels, exact=exact - {"b2"}, max_subsets=8).tau
+        assert first.subsets_evaluated == 2**3 + 2 and first.approximated == 2
+    after = solve(A, levels, exact=exact - {"b2"}, max_subsets=4096).tau
     assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # a real change
-    blend = dict(exact=exact, demoting="b2", max_subsets=8)
+    blend = dict(exact=exact, demoting="b2", max_subsets=4096)
     start = solve(A, levels, **blend, demotion_weight=0.0).tau
     np.testing.assert_allclose(start, before, rtol=1e-13, atol=1e-12)
-    for weight in (0.25, 0.5, 0.9):
-        middle = solve(A, levels, **blend, demotion_weight=weight)
-        expected = (1.0 - weight) * before + weight * after
-        np.testing.assert_allclose(middle.tau, expected, rtol=1e-11, atol=1e-11)
-        assert middle.subsets_evaluated == first.subsets_evaluated
-        # d, e and now the demoting block in the ordered coupling (and any fading directions)
-        assert middle.approximated == first.approximated + 1
-    end = solve(A, levels, **blend, demotion_weight=1.0).tau
-    np.testing.assert_allclose(end, after, rtol=1e-11, atol=1e-11)
+
+    def path(points: int) -> np.ndarray:
+        taus = []
+        for weight in np.linspace(0.0, 1.0, points):
+            middle = solve(A, levels, **blend, demotion_weight=float(weight))
+            assert middle.subsets_evaluated <= first.subsets_evaluated
+            if 0.0 < weight < 1.0:  # the demoting block is coupled with the chained ones too
+                assert middle.approximated == first.approximated + 1
+            taus.append(middle.tau)
+        return np.array(taus)
+
+    coarse, fine = path(21), path(81)
+    np.testing.assert_allclose(fine[-1], after, rtol=1e-11, atol=1e-11)
+    steps_coarse = np.abs(np.diff(coarse, axis=0)).max()
+    assert np.abs(np.diff(fine, axis=0)).max() <= 0.35 * steps_coarse  # no jump in λ
 
 
 def test_fading_directions_keep_their_coupling_when_a_block_above_starts_fading():

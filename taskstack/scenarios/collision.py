@@ -69,10 +69,9 @@ class VerticalArc:
         rate = 0.0 if angle.velocity is None else float(angle.velocity[0])
         rate_dot = 0.0 if angle.acceleration is None else float(angle.acceleration[0])
         p = _turn(theta) @ self.start
-        tangent = np.cross(_Z, p)
-        return ReferenceSample(
-            p, rate * tangent, rate_dot * tangent + rate**2 * np.cross(_Z, tangent)
-        )
+        tangent = np.array([-p[1], p[0], 0.0])  # z × p
+        inward = np.array([-p[0], -p[1], 0.0])  # z × (z × p)
+        return ReferenceSample(p, rate * tangent, rate_dot * tangent + rate**2 * inward)
 
 
 def _arc_angle(context: ScenarioContext) -> float:
