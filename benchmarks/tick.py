@@ -78,6 +78,8 @@ T_TIMED = 0.5
 EXACT_SUBSETS = 1024
 #: The targets (per tick, median), µs, and the closed-loop real-time factor.
 TARGET_NONE, TARGET_M3, TARGET_M6, TARGET_M10, TARGET_LEVEL = 50.0, 150.0, 600.0, 2000.0, 8.0
+#: The collision scenario's worst tick, µs: the 500 Hz control period.
+TARGET_COLLISION_US = 2000.0
 TARGET_RATIO, TARGET_RTF = 15.0, 15.0
 PINK_MISSING = "pink not installed (pip install -e .[bench])"
 
@@ -606,6 +608,74 @@ class CollisionResult:
     max_subsets: int
     approximated_ticks: int
     over_period: int
+    accuracy: Accuracy | None = None
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    """The default controller's torque against exact IDVA at the same states (one more run, not
+    timed): ``|τ − τ_exact|`` max over every tick and median over the approximated ones, N·m;
+    the largest exact |τ|; the largest step of τ between ticks, bounded and exact, N·m."""
+
+    ticks: int
+    approximated: int
+    max_error: float
+    median_error: float
+    max_tau: float
+    max_step: float
+    max_step_exact: float
+
+
+@contextmanager
+def exact_shadow(sink: list[tuple[np.ndarray, np.ndarray, int]]) -> Iterator[None]:
+    """While open, every ``Controller.compute`` of a default controller also runs a controller
+    with the same robot, stack and options but an unlimited bound at the same (q, q̇, t), and
+    appends (τ, τ_exact, approximated) to ``sink``."""
+    original_init, original_compute = Controller.__init__, Controller.compute
+    shadows: dict[int, Controller] = {}
+
+    def init(self: Controller, *args: object, **kwargs: object) -> None:
+        original_init(self, *args, **kwargs)
+        if "max_subsets" not in kwargs:
+            shadow = object.__new__(Controller)
+            original_init(shadow, *args, **{**kwargs, "max_subsets": 1 << 14})
+            shadows[id(self)] = shadow
+
+    def compute(self: Controller, q: np.ndarray, dq: np.ndarray, t: float) -> TorqueRecord:
+        record = original_compute(self, q, dq, t)
+        shadow = shadows.get(id(self))
+        if shadow is not None:
+            exact = original_compute(shadow, q, dq, t)
+            sink.append((record.tau, exact.tau, record.engine.approximated))
+        return record
+
+    Controller.__init__ = init  # type: ignore[method-assign]
+    Controller.compute = compute  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        Controller.__init__ = original_init  # type: ignore[method-assign]
+        Controller.compute = original_compute  # type: ignore[method-assign]
+
+
+def collision_accuracy() -> Accuracy:
+    """One more run of the collision scenario with an exact shadow controller (not timed)."""
+    sink: list[tuple[np.ndarray, np.ndarray, int]] = []
+    with exact_shadow(sink):
+        run_scenario("collision", simulator="mujoco", robot="panda", plots=False)
+    tau = np.array([x[0] for x in sink])
+    exact = np.array([x[1] for x in sink])
+    approximated = np.array([x[2] > 0 for x in sink])
+    error = np.abs(tau - exact).max(axis=1)
+    return Accuracy(
+        len(sink),
+        int(approximated.sum()),
+        float(error.max()),
+        float(np.median(error[approximated])) if approximated.any() else 0.0,
+        float(np.abs(exact).max()),
+        float(np.abs(np.diff(tau, axis=0)).max()),
+        float(np.abs(np.diff(exact, axis=0)).max()),
+    )
 
 
 def _worst(label: str, log: TickLog, seconds: np.ndarray, first: int = 0) -> WorstTick:
@@ -653,6 +723,7 @@ def bench_collision(mode: Mode) -> CollisionResult:
         int(first.subsets.max()),
         int(np.count_nonzero(first.approximated)),
         int(np.count_nonzero(first.seconds > period)),
+        collision_accuracy(),
     )
 
 
@@ -1186,7 +1257,21 @@ def table_collision(result: CollisionResult) -> Table:
             f"longer than the 2 ms control period: {result.over_period}.",
             "m counts transitioning blocks; fading directions of the collision level's "
             "SingularFilter also branch.",
+            *_accuracy_notes(result.accuracy),
         ),
+    )
+
+
+def _accuracy_notes(accuracy: Accuracy | None) -> tuple[str, ...]:
+    if accuracy is None:
+        return ()
+    return (
+        f"Against exact IDVA at the same states (one more run, an unlimited bound beside the "
+        f"default controller): {accuracy.approximated} of {accuracy.ticks} ticks approximated; "
+        f"|τ − τ_exact| max {accuracy.max_error:.2f} N·m, median over the approximated ticks "
+        f"{accuracy.median_error:.2f} N·m, where the largest exact |τ| is {accuracy.max_tau:.1f} "
+        f"N·m; largest torque step between ticks {accuracy.max_step:.2f} N·m (exact: "
+        f"{accuracy.max_step_exact:.2f} N·m).",
     )
 
 
@@ -1379,7 +1464,26 @@ def targets(report: Report) -> list[Target]:
             None if mujoco is None else mujoco.real_time_factor >= TARGET_RTF,
         )
     )
+    rows.append(collision_target(report.collision))
     return rows
+
+
+def collision_target(result: CollisionResult | None) -> Target:
+    """The Panda collision scenario's hardest tick with the default bound: judged on the worst
+    per-tick min over the runs (the tick's own cost; a single run's worst adds the machine's
+    one-off delays, shown beside it)."""
+    text, goal = "Panda collision scenario, default bound: worst tick", "< 2 ms (the period)"
+    if result is None:
+        return Target(text, goal, "not measured", None)
+    hardest = next(
+        (w for w in result.worst if w.label.startswith("worst of per-tick min")), result.worst[-1]
+    )
+    raw = result.worst[0]
+    shown = (
+        f"{_us(hardest.us)} µs ({hardest.subsets} leaves); one run's worst {_us(raw.us)} µs, "
+        f"{result.over_period} of {result.ticks} ticks over 2 ms"
+    )
+    return Target(text, goal, shown, hardest.us < TARGET_COLLISION_US)
 
 
 def table_targets(rows: Sequence[Target]) -> Table:

@@ -62,21 +62,24 @@ How it is computed
       level, the branch takes the exact truncated eigendecomposition of the reference. Once no
       degree of freedom is left, the levels below are not solved.
 
-Work bound (``max_subsets``). Exact IDVA costs 2^m ordinary solves. Transitioning blocks are exact
-while the number of leaves stays within ``max_subsets``; a block that *enters* transition when the
-bound is full joins a *surplus* set instead, whose blocks are switched on together by one shared
-uniform draw — the ordered form of spec §3, ``Σ_k (h_(k) − h_(k+1)) τ*(F ∪ first k)`` — at a cost
-of one extra leaf per surplus block. Any such coupling keeps τ continuous in every h and exact at
-the vertices of the h-cube (there the draw is deterministic). A :class:`TransitionPlan` keeps each
-block's role while it is in transition, so that roles change only at h = 0 or 1, where every
-coupling agrees — or by a *demotion*: while the blocks cost more than the bound, the most recent
-exact block moves to the ordered coupling through a blend ``(1 − λ) τ(before) + λ τ(after)``, λ
-rising as a cosine step over ``demotion_time``, one block at a time, until the cost
-``2^e (s + 1)`` is within the bound (or every block is in the ordered coupling: m + 1 leaves, the
-least a coupling exact at the vertices can cost). The blend is one coupling on the leaves of the
-first (the second's leaves are among them), so it costs no more than the first. A filtered level
+Work bound (``max_subsets``, one bound over every level and filter). Exact IDVA costs 2^m ordinary
+solves. The engine evaluates the expectation under a *coupling* of the blocks' on/off draws: every
+pattern stands for an interval of one uniform U, its weight the interval's length (:class:`_Split`).
+An *exact* block cuts each interval at the fraction h (independent of everything: exact IDVA when
+every block is exact); a *chained* block is on iff U < h — the ordered form of spec §3 among the
+chained blocks, correlated with the exact ones through the order of the pieces — and costs one
+leaf, not twice as many: leaves ``N ← N · 2^e_k + c_k`` level by level (:func:`coupling_cost`).
+Any such coupling keeps τ continuous in every h and exact at the vertices of the h-cube (there
+the draw is deterministic). A :class:`TransitionPlan` makes a block entering transition exact
+while the coupling stays within the bound (times φ, the factor the fading directions multiplied
+the last tick's leaves by), else chained, and keeps each block's role while it is in transition,
+so that roles change only at h = 0 or 1, where every coupling agrees — or by a *demotion*: while
+the cost exceeds the bound, the exact block last in stack order becomes chained, its cut moving
+from the exact one to the chained one as λ rises by a cosine step over ``demotion_time`` (no
+extra leaves), one block at a time, until the cost is within the bound or every block is
+chained (m + 1 leaves, the least a coupling exact at the vertices can cost). A filtered level
 combines up to ``DIRECTIONS_EXACT`` fading directions per branch exactly, the rest of that
-branch's by the same ordered coupling (fewer only when the branches exceed
+branch's by the ordered coupling (fewer only when the branches exceed
 ``EMERGENCY_FACTOR × max_subsets``). Every result says how many items were approximated
 (``EngineResult.approximated``).
 """
@@ -115,7 +118,8 @@ Method = Literal["exact", "ordered"]
 
 #: Relative eigenvalue threshold of the truncated pseudo-inverse (numerical rank, not damping).
 DEFAULT_RANK_RTOL = 1e-9
-#: Default bound on the leaves (ordinary hierarchical solves) of one tick's exact part.
+#: Default bound on the leaves (ordinary hierarchical solves) of one tick: exact IDVA up to six
+#: blocks in transition; keeps the Panda collision scenario's hardest tick under 2 ms here.
 DEFAULT_MAX_SUBSETS = 64
 #: Default duration of the blend that demotes an exact block to the ordered coupling, s.
 DEFAULT_DEMOTION_TIME = 0.05
@@ -241,7 +245,7 @@ class TransitionRoles(NamedTuple):
         exact: names of the blocks combined independently (exact IDVA among them).
         demoting: an exact block being moved to the ordered coupling (chained), or None; the
             exact block last in stack order.
-        weight: λ in [0, 1] of that move: ``τ = (1 − λ) τ(exact) + λ τ(exact ∖ {demoting})``.
+        weight: λ in [0, 1] of that move: from τ(exact) at 0 to τ(exact ∖ {demoting}) at 1.
     """
 
     exact: frozenset[str]
@@ -396,16 +400,17 @@ def solve(
         levels: sequence of levels, each a sequence of :class:`Block` of equal priority (a
             :class:`FilteredLevel` for a level with a SingularFilter).
         method: ``"exact"`` (closed form over the subsets of transitioning blocks, within
-            ``max_subsets``) or ``"ordered"`` (every transitioning block in the ordered coupling:
-            m + 1 solves, an approximation; spec §3).
+            ``max_subsets``) or ``"ordered"`` (every transitioning block chained: the ordered
+            coupling, m + 1 solves, an approximation; spec §3).
         rank_rtol: relative eigenvalue threshold of the truncated pseudo-inverse.
-        max_subsets: bound on the leaves of the exact part (see the module docstring).
-        exact: names of the transitioning blocks to combine exactly (a
-            :class:`TransitionRoles` from :meth:`TransitionPlan.update`); None: the first ones in
-            stack order, as many as the bound allows.
-        demoting, demotion_weight: a block of ``exact`` being moved to the ordered coupling and
-            λ in [0, 1]: the torque is ``(1 − λ) τ(exact) + λ τ(exact ∖ {demoting})``, computed
-            as one coupling on the leaves of the first.
+        max_subsets: bound on the leaves (see the module docstring).
+        exact: names of the transitioning blocks to combine exactly, the others chained (a
+            :class:`TransitionRoles` from :meth:`TransitionPlan.update`); None: in stack order,
+            each exact if the whole coupling then stays within the bound.
+        demoting, demotion_weight: the block of ``exact`` last in stack order, being moved to
+            the chained coupling, and λ in [0, 1]: its cut moves from the exact one (λ = 0, the
+            torque with ``exact``) to the chained one (λ = 1, with ``exact ∖ {demoting}``),
+            continuously and on the first coupling's leaves. Ignored for another block.
         paper_literal: the paper's printed eq. (12) and recursion (16), for comparison only
             (computed by the reference engine, every block exact).
         check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
