@@ -334,8 +334,15 @@ def _level_branches(
                 s -= J[i, col] * u[b, col]
             d[i] = w * s
         rows_on[b] = m_on
+        if not scale > 0.0:  # no row on, or every row on is zero: the level does nothing here
+            for j in range(n):
+                u_out[b, j] = u[b, j]
+                for col in range(n):
+                    P_out[b, j, col] = Pb[j, col]
+            rank[b] = 0
+            continue
         threshold = rank_rtol * scale
-        c = scale if scale > 0.0 else 1.0  # regulariser of off rows: decoupled, above threshold
+        c = scale  # regulariser of off rows: decoupled, above the threshold
         done = False
         if m_on <= free[b]:  # rows independent in the free space: Δu = Mᵀ G⁻¹ d, ΔP = Mᵀ G⁻¹ M
             for i in range(m):

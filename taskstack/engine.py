@@ -348,7 +348,9 @@ class TransitionPlan:
             for name in moving:
                 if name in self._exact or name in self._surplus:
                     continue
-                if self.cost({*self._exact, name}) * self._fading <= self.max_subsets:
+                if self._demoting is None and (  # during a demotion newcomers are chained
+                    self.cost({*self._exact, name}) * self._fading <= self.max_subsets
+                ):
                     self._exact[name] = None
                 else:
                     self._surplus[name] = None
@@ -521,12 +523,15 @@ class _Batch:
         offsets = np.cumsum(counts) - counts
         child = first[branch] + np.arange(len(branch)) - offsets[branch]
         width = (after.upper - after.lower)[child]
-        parent_width = 1.0 if before is None else (before.upper - before.lower)[self.node[branch]]
+        parent_width = (
+            np.ones(1) if before is None else (before.upper - before.lower)[self.node[branch]]
+        )
+        share = np.divide(width, parent_width, out=np.zeros_like(width), where=parent_width > 0.0)
         self.all_on = int(offsets[self.all_on])  # the first child of the all-on branch: U = 0
         self.u = self.u[branch]
         if self.P is not None:
             self.P = self.P[branch]
-        self.w = self.w[branch] * (width / parent_width)
+        self.w = self.w[branch] * share  # an empty node (h products below 1e-308) weighs 0
         self.free = self.free[branch]
         self.node = child
 
@@ -754,7 +759,8 @@ class _Solver:
             u_all = batch.u[0]
         else:  # every transitioning block on (any fading directions): the node at U = 0
             on = batch.w * (batch.node == 0) if above is not None else batch.w
-            u_all = on @ batch.u / on.sum()
+            total = on.sum()
+            u_all = on @ batch.u / total if total > 0.0 else batch.u[batch.all_on]
         return self._result(batch.w @ batch.u, u_all, diagnostics, batch.size)
 
     def _result(
@@ -901,6 +907,8 @@ class _Solver:
                 u = u + du
             else:
                 scale = np.full(size, level.norms2.sum()) if mask is None else mask @ level.norms2
+                if not np.all(scale > 0.0):
+                    return None  # a branch whose rows of this level are all zero or off
                 M = (
                     level.J @ P
                     if P is not None

@@ -8,6 +8,7 @@ the fast engine has.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 
 import numpy as np
@@ -400,3 +401,58 @@ def test_fading_directions_keep_their_coupling_when_a_block_above_starts_fading(
              [Block(np.eye(n), np.zeros(n))]],
         ).tau  # fmt: skip
         assert relative(just_in, reference) <= 1e-6
+
+
+# --------------------------------------------------------------------------------------------------
+# Regressions found in review
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_level_of_zero_rows_does_nothing(seed):
+    """A task whose Jacobian is zero (a frame fixed to the base) has rank 0: the levels below
+    keep every degree of freedom, with more of its rows than free ones, on every path."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 8))
+    k = int(rng.integers(1, n))
+    X = rng.normal(size=(n, n))
+    A = X @ X.T + n * np.eye(n)
+    top = Block(rng.normal(size=(k, n)), rng.normal(size=k))
+    bottom = Block(np.eye(n), rng.normal(size=n))
+    for h_top, h_zero in ((1.0, 1.0), (0.4, 1.0), (1.0, 0.7)):
+        levels = [
+            [Block(top.jacobian, top.command, h_top)],
+            [Block(np.zeros((n - k + 1, n)), np.ones(n - k + 1), h_zero)],
+            [bottom],
+        ]
+        fast, reference = solve(A, levels), engine_reference.solve(A, levels)
+        assert relative(fast.tau, reference.tau) <= RTOL
+        assert [d.rank for d in fast.levels] == [d.rank for d in reference.levels]
+
+
+def test_vanishing_activations_give_finite_torque():
+    """Products of activations below the smallest double: empty nodes weigh 0, no 0/0."""
+    rng = np.random.default_rng(2)
+    A = random_spd(rng, 4)
+
+    def block(h: float) -> Block:
+        return Block(rng.normal(size=(1, 4)), rng.normal(size=1), h)
+
+    levels = [[block(1e-170), block(1e-170)], [block(0.5)], [block(1.0), block(1.0)]]
+    fast, reference = solve(A, levels), engine_reference.solve(A, levels)
+    assert np.all(np.isfinite(fast.tau)) and relative(fast.tau, reference.tau) <= RTOL
+    assert all(math.isfinite(d.residual) for d in fast.levels)
+
+
+def test_no_block_is_made_exact_during_a_demotion():
+    """A block entering transition while another is being demoted is chained, so that the
+    demoting block stays the last exact one in stack order and its blend goes on."""
+    plan = TransitionPlan(max_subsets=9, demotion_time=0.1)
+    plan.update(["w", "x", "z"], t=0.0, levels=[0, 0, 1], fading=1.2)  # z: 8 · 1.2 > 9, chained
+    assert plan.exact == {"w", "x"} and plan.surplus == {"z"}
+    roles = plan.update(["w", "x", "z"], t=0.01, levels=[0, 0, 1], fading=2.0)  # 5 · 2 > 9
+    assert roles.demoting == "x" and roles.weight == 0.0
+    # φ falls back and y enters after x in stack order: y exact would cost 2^3 + 1 = 9 ≤ 9, but
+    # x would no longer be the last exact block and its blend would stop with a jump.
+    roles = plan.update(["w", "x", "y", "z"], t=0.03, levels=[0, 0, 0, 1], fading=1.0)
+    assert "y" in plan.surplus and roles.demoting == "x" and 0.0 < roles.weight < 1.0
