@@ -95,9 +95,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.handler(args)
+    except KeyboardInterrupt as exc:  # Ctrl-C: say where the run stopped and what was kept
+        print(f"\ntaskstack: interrupted{_stopped(exc)}", file=sys.stderr)
+        return 130
     except TaskstackError as exc:
-        print(f"taskstack: error: {exc}", file=sys.stderr)
+        print(f"taskstack: error: {exc}{_stopped(exc)}", file=sys.stderr)
         return 2
+
+
+def _stopped(exc: BaseException) -> str:
+    """Where a run stopped and which partial files were written, if ``exc`` says so."""
+    tick = getattr(exc, "stopped_tick", None)
+    if tick is None:
+        return ""
+    text = f" at t = {exc.stopped_time:.6g} s (tick {tick})"  # type: ignore[attr-defined]
+    files = getattr(exc, "partial_files", ())
+    if files:
+        text += "; the ticks that ran are in " + ", ".join(str(path) for path in files)
+    return text
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -35,7 +36,7 @@ from taskstack.engine import (
     solve,
     warm_up,
 )
-from taskstack.errors import NonFiniteError, TaskError
+from taskstack.errors import EmptyStackWarning, NonFiniteError, TaskError, TimeError
 from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
@@ -134,6 +135,8 @@ class Controller:
         if engine == "fast":
             warm_up()  # set-up, not the first tick, pays for loading the compiled kernels
         self._fading = 1.0  # φ of the last tick: how much fading directions multiplied its leaves
+        self._last_time = -math.inf  # ticks come at non-decreasing times
+        self._warned_empty = False
         self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
         if engine == "fast":
             self._solve_options.update(max_subsets=max_subsets, check=False)
@@ -160,6 +163,12 @@ class Controller:
         t = float(t)
         if not math.isfinite(t):
             raise NonFiniteError(f"time t must be finite, got {t}")
+        if t < self._last_time:
+            raise TimeError(
+                f"time went backwards: t = {t} s after a tick at {self._last_time} s (ticks must "
+                f"come at non-decreasing times; Controller.reset() starts a new run)"
+            )
+        self._last_time = t
         self.stack.advance(t)
         active = self.stack.active(t)
         state = self.dynamics.compute(q, dq, self.stack.frames())
@@ -193,6 +202,14 @@ class Controller:
                     )
             levels.append(
                 blocks if level.singular is None else FilteredLevel(blocks, level.singular)
+            )
+        if not self._warned_empty and not additive and not any(levels):
+            self._warned_empty = True
+            warnings.warn(
+                f"no task is active at t = {t} s: the torque is 0 and gravity is not compensated "
+                f"(the arm falls); put a task (a JointPosture, say) in the stack from the start",
+                EmptyStackWarning,
+                stacklevel=2,
             )
         try:
             if self.engine == "fast":
@@ -245,6 +262,7 @@ class Controller:
         between runs that reuse this controller."""
         self._plan.reset()
         self._fading = 1.0
+        self._last_time = -math.inf
 
 
 def _blame_non_finite(evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None]]) -> None:

@@ -62,6 +62,14 @@ class SimulatorError(TaskstackError):
     """A simulator does not match the controller (joints), or failed (diverged)."""
 
 
+class DivergenceError(SimulatorError, NonFiniteError):
+    """A simulation diverged: its state is not finite, or a joint runs away (every simulator)."""
+
+
+class TimeError(TaskstackError, ValueError):
+    """Time went backwards: the controller's ticks must come at non-decreasing times."""
+
+
 class DataError(TaskstackError, ValueError):
     """A file is missing or is not what taskstack wrote (a run log, a prepared URDF, ...)."""
 
@@ -80,3 +88,7 @@ class TooManyTransitionsError(TaskstackError):
 
 class TaskError(TaskstackError, ValueError):
     """A task was defined or used wrongly (bad gain, target of the wrong shape, not bound, ...)."""
+
+
+class EmptyStackWarning(UserWarning):
+    """A tick with no active task: the torque is 0, gravity is not compensated."""

@@ -15,14 +15,18 @@ npz keys: ``time`` (T,), ``q``, ``dq``, ``tau`` (T, n), ``joint_names`` (n,), ``
 from __future__ import annotations
 
 import csv
+import zipfile
+import zlib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from taskstack.errors import DataError
+from taskstack.errors import DataError, TaskError
 
-__all__ = ["RunLog"]
+__all__ = ["LogRecorder", "RunLog"]
 
 _PER_TASK = ("error", "x", "x_desired")
 
@@ -135,51 +139,275 @@ class RunLog:
 
     @classmethod
     def load(cls, path: str | Path) -> RunLog:
-        """Read a log written by :meth:`save_npz`."""
+        """Read a log written by :meth:`save_npz`.
+
+        Raises:
+            DataError: no file, or a file that is not a complete, consistent run log (corrupt,
+                truncated, another program's, arrays of inconsistent lengths).
+        """
         path = Path(path)
         if not path.is_file():
             raise DataError(f"no run log at {path}")
+        what = f"{path} is not a run log written by RunLog.save_npz"
         try:
             data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise DataError(f"{path} is not a run log written by RunLog.save_npz: {exc}") from None
-        missing = {"time", "q", "dq", "tau", "joint_names", "task_names"} - set(data.files)
-        if missing:
-            data.close()
-            raise DataError(f"{path} is not a taskstack run log: it lacks {sorted(missing)}")
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise DataError(f"{what}: {_reason(exc)}") from None
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a plain .npy array
+            raise DataError(f"{what}: it holds one array, not the arrays of a run log")
         with data:
-            names = [str(n) for n in data["task_names"]]
-            per_task = {
-                kind: {n: data[f"{kind}/{n}"] for n in names if f"{kind}/{n}" in data.files}
-                for kind in _PER_TASK
+            missing = {"time", "q", "dq", "tau", "joint_names", "task_names"} - set(data.files)
+            if missing:
+                raise DataError(f"{what}: it lacks {sorted(missing)}")
+            try:
+                log = cls._from_arrays(data)
+            except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+                raise DataError(f"{what}: {_reason(exc)}") from None
+        log._check_consistent(what)
+        return log
+
+    @classmethod
+    def _from_arrays(cls, data: np.lib.npyio.NpzFile) -> RunLog:
+        names = [str(n) for n in data["task_names"]]
+        levels = [str(lv) for lv in data["task_levels"]] if "task_levels" in data.files else []
+        if len(levels) != len(names):
+            raise ValueError(f"{len(names)} task names but {len(levels)} task levels")
+        per_task = {
+            kind: {n: data[f"{kind}/{n}"] for n in names if f"{kind}/{n}" in data.files}
+            for kind in _PER_TASK
+        }
+        missing = [n for n in names if f"activation/{n}" not in data.files]
+        if missing:
+            raise ValueError(f"no activation for the tasks {missing}")
+        return cls(
+            time=data["time"],
+            q=data["q"],
+            dq=data["dq"],
+            tau=data["tau"],
+            joint_names=tuple(str(j) for j in data["joint_names"]),
+            levels=dict(zip(names, levels, strict=True)),
+            activation={n: data[f"activation/{n}"] for n in names},
+            x_units={
+                n: tuple(str(u) for u in data[f"x_units/{n}"])
+                for n in names
+                if f"x_units/{n}" in data.files
+            },
+            singular_values={
+                key.split("/", 1)[1]: data[key]
+                for key in data.files
+                if key.startswith("singular_values/")
+            },
+            singular_activation={
+                key.split("/", 1)[1]: data[key]
+                for key in data.files
+                if key.startswith("singular_activation/")
+            },
+            **{
+                name: data[f"engine/{name}"]
+                for name in ("subsets", "approximated")
+                if f"engine/{name}" in data.files
+            },
+            **per_task,
+        )
+
+    def _check_consistent(self, what: str) -> None:
+        """Every per-tick array has T rows, every joint array n columns; else DataError."""
+        ticks, n = len(self.time), len(self.joint_names)
+        problems = []
+        if self.time.ndim != 1:
+            problems.append(f"time has shape {self.time.shape}, expected (T,)")
+        for key in ("q", "dq", "tau"):
+            if getattr(self, key).shape != (ticks, n):
+                problems.append(
+                    f"{key} has shape {getattr(self, key).shape}, expected ({ticks}, {n})"
+                )
+        columns: list[tuple[str, np.ndarray]] = [
+            (f"activation/{k}", v) for k, v in self.activation.items()
+        ]
+        for kind in _PER_TASK:
+            columns += [(f"{kind}/{k}", v) for k, v in getattr(self, kind).items()]
+        for kind in ("singular_values", "singular_activation"):
+            columns += [(f"{kind}/{k}", v) for k, v in getattr(self, kind).items()]
+        for key in ("subsets", "approximated"):
+            value = getattr(self, key)
+            if len(value):
+                columns.append((f"engine/{key}", value))
+        for key, value in columns:
+            if value.ndim == 0 or len(value) != ticks:
+                problems.append(
+                    f"{key} has {len(value) if value.ndim else 0} rows, expected {ticks}"
+                )
+        if problems:
+            raise DataError(f"{what}: its arrays are inconsistent: " + "; ".join(problems))
+
+
+def _reason(exc: BaseException) -> str:
+    """``exc``'s message without numpy's advice to load pickles (never wanted here)."""
+    text = str(exc) or type(exc).__name__
+    if "allow_pickle" in text:
+        return "it holds Python objects (pickled arrays), which a run log never does"
+    return text
+
+
+class TaskRow(Protocol):
+    """What the recorder reads of one task at one tick (a controller's ``TaskRecord``)."""
+
+    level: str
+    activation: float
+    error: np.ndarray | None
+    x: np.ndarray | None
+    x_desired: np.ndarray | None
+    x_units: tuple[str, ...]
+
+
+class _Columns:
+    """Arrays with one row per tick that grow (doubling) as ticks are added, NaN where unset."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.arrays: dict[str, np.ndarray] = {}
+
+    def get(self, key: str, width: int | None = None) -> np.ndarray:
+        """The column ``key``, (capacity,) or (capacity, width), made (NaN) on first use."""
+        array = self.arrays.get(key)
+        if array is None:
+            shape = (self.capacity,) if width is None else (self.capacity, width)
+            array = self.arrays[key] = np.full(shape, np.nan)
+        return array
+
+    def widen(self, key: str, width: int) -> np.ndarray:
+        """The 2-D column ``key`` with at least ``width`` columns (new ones NaN)."""
+        array = self.get(key, width)
+        if array.shape[1] < width:
+            wider = np.full((self.capacity, width), np.nan)
+            wider[:, : array.shape[1]] = array
+            array = self.arrays[key] = wider
+        return array
+
+    def grow(self, needed: int) -> None:
+        """Room for ``needed`` rows in every column (at least doubling)."""
+        if needed <= self.capacity:
+            return
+        capacity = max(needed, 2 * self.capacity)
+        for key, array in self.arrays.items():
+            grown = np.full((capacity, *array.shape[1:]), np.nan)
+            grown[: self.capacity] = array
+            self.arrays[key] = grown
+        self.capacity = capacity
+
+
+class LogRecorder:
+    """Builds a :class:`RunLog` tick by tick, in memory that grows with the run (it never
+    allocates for ticks that have not run), so that a run that stops early still has the log of
+    every tick it made: :meth:`log` at any time.
+
+        recorder = LogRecorder(joint_names)
+        recorder.append(t, q, dq, tau, record.tasks, subsets, approximated, singular)
+        recorder.log()   # the RunLog of the ticks so far
+    """
+
+    #: Ticks allocated at first; the columns double when full.
+    CHUNK = 1024
+
+    def __init__(self, joint_names: Iterable[str], capacity: int = CHUNK) -> None:
+        self.joint_names = tuple(joint_names)
+        self._n = len(self.joint_names)
+        self._columns = _Columns(max(1, int(capacity)))
+        self._ticks = 0
+        self._levels: dict[str, str] = {}
+        self._units: dict[str, tuple[str, ...]] = {}
+        self._widths: dict[str, int] = {}  # per-task column widths, checked every tick
+        self._tasks: list[str] = []
+        self._singular: list[str] = []
+
+    def __len__(self) -> int:
+        return self._ticks
+
+    def append(
+        self,
+        time: float,
+        q: np.ndarray,
+        dq: np.ndarray,
+        tau: np.ndarray,
+        tasks: Mapping[str, TaskRow],
+        subsets: int = 0,
+        approximated: int = 0,
+        singular: Iterable[tuple[str, tuple[tuple[float, float], ...]]] = (),
+    ) -> None:
+        """One tick: the state the controller saw (time s, q rad, q̇ rad/s), its torque (N·m),
+        its task records, the engine's work, and (level name, (σ, h) directions) per filtered
+        level."""
+        k = self._ticks
+        columns = self._columns
+        columns.grow(k + 1)
+        n = self._n
+        columns.get("time")[k] = time
+        columns.get("q", n)[k] = q
+        columns.get("dq", n)[k] = dq
+        columns.get("tau", n)[k] = tau
+        columns.get("engine/subsets")[k] = subsets
+        columns.get("engine/approximated")[k] = approximated
+        for name, task in tasks.items():
+            if name not in self._levels:
+                self._levels[name] = task.level
+                self._tasks.append(name)
+            if task.x_units and name not in self._units:
+                self._units[name] = task.x_units
+            columns.get(f"activation/{name}")[k] = task.activation
+            for kind in _PER_TASK:
+                value = getattr(task, kind)
+                if value is None:
+                    continue
+                key = f"{kind}/{name}"
+                width = self._widths.setdefault(key, len(value))
+                if width != len(value):
+                    raise TaskError(
+                        f"task name {name!r} was used by tasks of different {kind} sizes "
+                        f"({width} and {len(value)}) in one run; give them distinct names"
+                    )
+                columns.get(key, width)[k] = value
+        for level, directions in singular:
+            if level not in self._singular:
+                self._singular.append(level)
+            width = max(len(directions), 1)  # widened as more directions appear, NaN before
+            sigma = columns.widen(f"singular_values/{level}", width)
+            h = columns.widen(f"singular_activation/{level}", sigma.shape[1])
+            for i, (s, a) in enumerate(directions):
+                sigma[k, i], h[k, i] = s, a
+        self._ticks = k + 1
+
+    def log(self) -> RunLog:
+        """The RunLog of every tick appended so far (views of the recorder's arrays)."""
+        T = self._ticks
+        arrays = self._columns.arrays
+
+        def column(key: str, width: int | None = None) -> np.ndarray:
+            if key in arrays:
+                return arrays[key][:T]
+            return np.zeros((T,) if width is None else (T, width))
+
+        per_task = {
+            kind: {
+                name: arrays[f"{kind}/{name}"][:T]
+                for name in self._tasks
+                if f"{kind}/{name}" in arrays
             }
-            return cls(
-                time=data["time"],
-                q=data["q"],
-                dq=data["dq"],
-                tau=data["tau"],
-                joint_names=tuple(str(j) for j in data["joint_names"]),
-                levels=dict(zip(names, (str(lv) for lv in data["task_levels"]), strict=True)),
-                activation={n: data[f"activation/{n}"] for n in names},
-                x_units={
-                    n: tuple(str(u) for u in data[f"x_units/{n}"])
-                    for n in names
-                    if f"x_units/{n}" in data.files
-                },
-                singular_values={
-                    key.split("/", 1)[1]: data[key]
-                    for key in data.files
-                    if key.startswith("singular_values/")
-                },
-                singular_activation={
-                    key.split("/", 1)[1]: data[key]
-                    for key in data.files
-                    if key.startswith("singular_activation/")
-                },
-                **{
-                    name: data[f"engine/{name}"]
-                    for name in ("subsets", "approximated")
-                    if f"engine/{name}" in data.files
-                },
-                **per_task,
-            )
+            for kind in _PER_TASK
+        }
+        return RunLog(
+            column("time"),
+            column("q", self._n),
+            column("dq", self._n),
+            column("tau", self._n),
+            joint_names=self.joint_names,
+            levels=dict(self._levels),
+            activation={name: arrays[f"activation/{name}"][:T] for name in self._tasks},
+            x_units=dict(self._units),
+            singular_values={lv: arrays[f"singular_values/{lv}"][:T] for lv in self._singular},
+            singular_activation={
+                lv: arrays[f"singular_activation/{lv}"][:T] for lv in self._singular
+            },
+            subsets=column("engine/subsets").astype(int),
+            approximated=column("engine/approximated").astype(int),
+            **per_task,
+        )

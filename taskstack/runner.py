@@ -16,11 +16,11 @@ import numpy as np
 
 from taskstack._checks import as_positive
 from taskstack.controller import Controller, TorqueRecord
-from taskstack.errors import SimulatorError, TaskError, ValueRangeError
-from taskstack.log import RunLog
+from taskstack.errors import SimulatorError, ValueRangeError
+from taskstack.log import LogRecorder, RunLog
 from taskstack.simulation import JointFriction, SimulatorBackend
 
-__all__ = ["RunLog", "run"]
+__all__ = ["RunLog", "partial_log", "run"]
 
 
 def run(
@@ -44,6 +44,11 @@ def run(
         progress: called with the fraction done, about every 5 %.
         friction: joint friction subtracted from τ before every simulator step (the log keeps the
             commanded τ); None: frictionless, as the controller's model.
+
+    The log grows with the run (nothing is allocated for ticks that have not run). If the run
+    stops early — Ctrl-C (KeyboardInterrupt), a simulator that diverges (SimulatorError), any
+    error — the exception is re-raised carrying the log of the ticks that ran:
+    :func:`partial_log` (``exc.partial_log``), with ``exc.stopped_tick`` and ``exc.stopped_time``.
     """
     duration = as_positive("duration", duration)
     period = (
@@ -68,72 +73,57 @@ def run(
         friction.check(len(simulator.joint_names))
     q_start = controller.robot.home_q if q0 is None else q0
     state = simulator.reset(np.array(q_start, dtype=float), dq0)
-    n = len(simulator.joint_names)
-    time = np.empty(ticks)
-    qs, dqs, taus = np.empty((ticks, n)), np.empty((ticks, n)), np.empty((ticks, n))
-    subsets, approximated = np.zeros(ticks, dtype=int), np.zeros(ticks, dtype=int)
-    levels: dict[str, str] = {}
-    units: dict[str, tuple[str, ...]] = {}
-    singular: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    activation: dict[str, np.ndarray] = {}
-    per_task: dict[str, dict[str, np.ndarray]] = {"error": {}, "x": {}, "x_desired": {}}
+    recorder = LogRecorder(simulator.joint_names, capacity=min(ticks, LogRecorder.CHUNK))
     report_every = max(1, ticks // 20)
-    for k in range(ticks):
-        record = controller.compute(state.q, state.dq, state.time)
-        time[k], qs[k], dqs[k], taus[k] = state.time, state.q, state.dq, record.tau
-        subsets[k], approximated[k] = record.engine.subsets_evaluated, record.engine.approximated
-        for name, task in record.tasks.items():
-            levels.setdefault(name, task.level)
-            if task.x_units:
-                units.setdefault(name, task.x_units)
-            if name not in activation:  # a column per task, allocated once (not per tick)
-                activation[name] = np.full(ticks, np.nan)
-            activation[name][k] = task.activation
-            for kind, values in per_task.items():
-                value = getattr(task, kind)
-                if value is None:
-                    continue
-                column = values.get(name)
-                if column is None:
-                    column = values[name] = np.full((ticks, len(value)), np.nan)
-                if column.shape[1] != len(value):
-                    raise TaskError(
-                        f"task name {name!r} was used by tasks of different {kind} sizes "
-                        f"({column.shape[1]} and {len(value)}) in one run; give them distinct names"
+    k = 0
+    try:
+        for k in range(ticks):
+            record = controller.compute(state.q, state.dq, state.time)
+            engine = record.engine
+            recorder.append(
+                state.time,
+                state.q,
+                state.dq,
+                record.tau,
+                record.tasks,
+                engine.subsets_evaluated,
+                engine.approximated,
+                [
+                    (str(level.name), diagnostics.directions)
+                    for level, diagnostics in zip(
+                        controller.stack.levels, engine.levels, strict=True
                     )
-                column[k] = value
-        for level, diagnostics in zip(controller.stack.levels, record.engine.levels, strict=True):
-            if level.singular is None:
-                continue
-            name, count = str(level.name), len(diagnostics.directions)
-            sigma, h = singular.get(
-                name, (np.full((ticks, 1), np.nan), np.full((ticks, 1), np.nan))
+                    if level.singular is not None
+                ],
             )
-            if count > sigma.shape[1]:  # more directions than seen so far: widen, NaN before
-                extra = np.full((ticks, count - sigma.shape[1]), np.nan)
-                sigma, h = np.hstack([sigma, extra]), np.hstack([h, extra])
-            singular[name] = (sigma, h)
-            for i, (s, a) in enumerate(diagnostics.directions):
-                sigma[k, i], h[k, i] = s, a
-        if on_tick is not None:
-            on_tick(record)
-        for _ in range(substeps):
-            applied = record.tau if friction is None else record.tau - friction.torque(state.dq)
-            state = simulator.step(applied)
-        if progress is not None and ((k + 1) % report_every == 0 or k + 1 == ticks):
-            progress((k + 1) / ticks)
-    return RunLog(
-        time,
-        qs,
-        dqs,
-        taus,
-        joint_names=tuple(simulator.joint_names),
-        levels=levels,
-        activation=activation,
-        x_units=units,
-        singular_values={name: pair[0] for name, pair in singular.items()},
-        singular_activation={name: pair[1] for name, pair in singular.items()},
-        subsets=subsets,
-        approximated=approximated,
-        **per_task,
+            if on_tick is not None:
+                on_tick(record)
+            for _ in range(substeps):
+                applied = record.tau if friction is None else record.tau - friction.torque(state.dq)
+                state = simulator.step(applied)
+            if progress is not None and ((k + 1) % report_every == 0 or k + 1 == ticks):
+                progress((k + 1) / ticks)
+    except BaseException as exc:  # Ctrl-C, divergence, any error: keep what ran
+        _keep_partial(exc, recorder.log(), k, state.time)
+        raise
+    return recorder.log()
+
+
+def _keep_partial(exc: BaseException, log: RunLog, tick: int, time: float) -> None:
+    """Attach the log of the ticks that ran to ``exc`` (``exc.partial_log``, with
+    ``exc.stopped_tick`` and ``exc.stopped_time`` s), and say so in its notes."""
+    exc.partial_log = log  # type: ignore[attr-defined]
+    exc.stopped_tick = tick  # type: ignore[attr-defined]
+    exc.stopped_time = time  # type: ignore[attr-defined]
+    note = (
+        f"the run stopped at t = {time:.6g} s (tick {tick}); the {len(log.time)} ticks before "
+        f"are kept in the exception's partial_log"
     )
+    if hasattr(exc, "add_note"):  # Python ≥ 3.11
+        exc.add_note(note)
+
+
+def partial_log(exc: BaseException) -> RunLog | None:
+    """The log of the ticks a run made before ``exc`` stopped it (None if it carries none)."""
+    log = getattr(exc, "partial_log", None)
+    return log if isinstance(log, RunLog) else None

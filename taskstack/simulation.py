@@ -20,15 +20,17 @@ backend: e.g. ``joint_limits=True`` on the ``mujoco`` simulator (soft limit cons
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from taskstack._checks import as_array
-from taskstack.errors import ShapeError, ValueRangeError
+from taskstack.errors import DivergenceError, ShapeError, ValueRangeError
 
 __all__ = [
+    "RUNAWAY_SPEED",
     "JointFriction",
     "JointSpaceTerms",
     "ReportsDynamics",
@@ -37,9 +39,16 @@ __all__ = [
 ]
 
 
+#: A joint speed above this (rad/s, about 160 turns a second) is a simulation that diverged.
+RUNAWAY_SPEED = 1e3
+
+
 @dataclass(frozen=True)
 class SimulatorState:
-    """Measured joint state.
+    """Measured joint state. Every simulator returns its state as one, so every simulator
+    detects divergence the same way: a non-finite state, or a joint faster than
+    :data:`RUNAWAY_SPEED`, raises :class:`~taskstack.errors.DivergenceError` (a SimulatorError)
+    naming the time and the state.
 
     Attributes:
         time: simulated time, s.
@@ -50,6 +59,20 @@ class SimulatorState:
     time: float
     q: np.ndarray
     dq: np.ndarray
+
+    def __post_init__(self) -> None:
+        total = float(np.sum(self.q)) + float(np.sum(self.dq))
+        if math.isfinite(total) and float(np.max(np.abs(self.dq), initial=0.0)) <= RUNAWAY_SPEED:
+            return
+        with np.printoptions(precision=4):
+            state = f"q = {np.asarray(self.q)} rad, q̇ = {np.asarray(self.dq)} rad/s"
+        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.dq))):
+            raise DivergenceError(f"the simulation diverged at t = {self.time:.6g} s: {state}")
+        j = int(np.argmax(np.abs(self.dq)))
+        raise DivergenceError(
+            f"the simulation diverged at t = {self.time:.6g} s: joint {j} moves at "
+            f"{float(self.dq[j]):.4g} rad/s (runaway above {RUNAWAY_SPEED:g} rad/s); {state}"
+        )
 
 
 @dataclass(frozen=True)

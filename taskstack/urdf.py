@@ -189,7 +189,10 @@ def parse_urdf(text: str, path: Path, label: str = "") -> UrdfTree:
         if not name or name in links:
             problem = "a <link> without a name" if not name else f"two links named {name!r}"
             raise TaskError(f"{where} has {problem}; every link needs a unique name")
-        links[name] = UrdfLink(name, element.find("inertial") is not None)
+        inertial = element.find("inertial")
+        if inertial is not None:
+            _check_inertial(inertial, name, where)
+        links[name] = UrdfLink(name, inertial is not None)
     joints: list[UrdfJoint] = []
     names: set[str] = set()
     for element in root.findall("joint"):
@@ -311,6 +314,76 @@ def _parse_joint(element: ET.Element, links: dict[str, UrdfLink], where: str) ->
         lower = _limit_value(limit, "lower", 0.0, name, where)  # urdfdom's defaults: 0
         upper = _limit_value(limit, "upper", 0.0, name, where)
     return UrdfJoint(name, kind, parent, child, axis, lower, upper, effort, velocity)
+
+
+#: Relative slack of the inertia checks (round-off of inertias written with few digits).
+INERTIA_RTOL = 1e-6
+
+
+def _check_inertial(inertial: ET.Element, link: str, where: str) -> None:
+    """A link's ``<inertial>``: a finite mass ≥ 0 and a finite inertia tensor that a body can
+    have (positive semi-definite, each principal moment at most the sum of the other two); else
+    TaskError naming the link. (Pinocchio accepts what it is given, MuJoCo refuses some of it and
+    PyBullet simulates a negative mass: one rule, here, for every backend.)"""
+    mass_el = inertial.find("mass")
+    raw = "0" if mass_el is None else mass_el.get("value", "0")
+    try:
+        mass = float(raw)
+    except ValueError:
+        mass = math.nan
+    if not math.isfinite(mass) or mass < 0.0:
+        raise TaskError(
+            f"{where}: link {link!r} has <mass value={raw!r}>; a mass is a finite number >= 0 (kg)"
+        )
+    inertia_el = inertial.find("inertia")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    raw_values = {k: "0" if inertia_el is None else inertia_el.get(k, "0") for k in keys}
+    try:
+        values = {k: float(v) for k, v in raw_values.items()}
+    except ValueError:
+        values = {k: math.nan for k in keys}
+    shown = " ".join(f"{k}={v!r}" for k, v in raw_values.items())
+    if not all(math.isfinite(v) for v in values.values()):
+        raise TaskError(f"{where}: link {link!r} has <inertia {shown}>; not finite numbers")
+    xx, xy, xz = values["ixx"], values["ixy"], values["ixz"]
+    yy, yz, zz = values["iyy"], values["iyz"], values["izz"]
+    # Eigenvalues of the symmetric 3×3 tensor (closed form): the principal moments.
+    moments = _symmetric_eigenvalues(xx, yy, zz, xy, xz, yz)
+    slack = INERTIA_RTOL * max(1e-12, max(abs(m) for m in moments))
+    a, b, c = moments
+    if a < -slack or a + b < c - slack:
+        problem = (
+            "is not positive semi-definite"
+            if a < -slack
+            else "breaks the triangle inequality (a principal moment exceeds the sum of the others)"
+        )
+        raise TaskError(
+            f"{where}: link {link!r} has <inertia {shown}>, whose principal moments "
+            f"{a:.6g}, {b:.6g}, {c:.6g} kg·m² {problem}: no body has that inertia"
+        )
+
+
+def _symmetric_eigenvalues(
+    xx: float, yy: float, zz: float, xy: float, xz: float, yz: float
+) -> tuple[float, float, float]:
+    """Ascending eigenvalues of [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] (trigonometric form)."""
+    off = xy * xy + xz * xz + yz * yz
+    if off == 0.0:
+        ordered = sorted((xx, yy, zz))
+        return ordered[0], ordered[1], ordered[2]
+    mean = (xx + yy + zz) / 3.0
+    p = math.sqrt(((xx - mean) ** 2 + (yy - mean) ** 2 + (zz - mean) ** 2 + 2.0 * off) / 6.0)
+    bxx, byy, bzz = (xx - mean) / p, (yy - mean) / p, (zz - mean) / p
+    bxy, bxz, byz = xy / p, xz / p, yz / p
+    det = (
+        bxx * (byy * bzz - byz * byz)
+        - bxy * (bxy * bzz - byz * bxz)
+        + bxz * (bxy * byz - byy * bxz)
+    )
+    phi = math.acos(max(-1.0, min(1.0, det / 2.0))) / 3.0
+    largest = mean + 2.0 * p * math.cos(phi)
+    smallest = mean + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return smallest, 3.0 * mean - largest - smallest, largest
 
 
 def _axis(text: str, joint: str, where: str) -> tuple[float, float, float]:

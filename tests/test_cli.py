@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from taskstack.cli import main
@@ -69,3 +70,33 @@ def test_errors_exit_with_a_message(capsys):
     assert "valid simulators" in capsys.readouterr().err
     assert main(["run", "dance", "--sim", "integrator"]) == 2
     assert "valid scenarios" in capsys.readouterr().err
+
+
+def test_ctrl_c_exits_130_and_keeps_the_partial_log(tmp_path):
+    """SIGINT to a real ``taskstack run`` (a long run on the integrator): exit status 130, a
+    message with the time and tick, and the ticks that ran in a loadable log.npz."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from taskstack.log import RunLog
+
+    command = [sys.executable, "-m", "taskstack.cli", "run", "ramped_lock", "--sim", "integrator",
+               "--duration", "1e9", "--out", str(tmp_path)]  # fmt: skip
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    folder = tmp_path / "ramped_lock-arm6-integrator"
+    try:
+        deadline = time.monotonic() + 60.0
+        while not folder.is_dir():  # made just before the loop starts
+            assert process.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(1.0)  # some ticks
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, err
+    assert "taskstack: interrupted at t = " in err and "(tick " in err and "log.npz" in err
+    log = RunLog.load(folder / "log.npz")
+    assert len(log.time) > 10 and np.all(np.isfinite(log.tau))

@@ -272,3 +272,33 @@ def test_demotion_changes_the_torque_continuously_in_time():
     # can cost (the bound, 4, is below it: the plan goes as far as it can).
     plan = controller.transition_plan
     assert plan.exact == frozenset() and plan.cost() == 6
+
+
+def test_time_must_not_go_backwards_within_a_run(arm6):
+    from taskstack.errors import TimeError
+
+    controller = Controller(arm6, Stack([[JointPosture()]]))
+    q, dq = np.array(arm6.home_q), np.zeros(6)
+    controller.compute(q, dq, 0.1)
+    controller.compute(q, dq, 0.1)  # the same time again is allowed (a repeated tick)
+    with pytest.raises(TimeError, match=r"time went backwards: t = 0.05 s after a tick at 0.1 s"):
+        controller.compute(q, dq, 0.05)
+    controller.reset()  # a new run
+    controller.compute(q, dq, 0.0)
+
+
+def test_a_tick_with_no_active_task_warns_once(arm6):
+    from taskstack.errors import EmptyStackWarning
+
+    stack = Stack([[JointPosture()]])
+    controller = Controller(arm6, stack)
+    stack.remove("posture", over=0.01, at=0.0)
+    q, dq = np.array(arm6.home_q), np.zeros(6)
+    with pytest.warns(EmptyStackWarning, match="no task is active at t = 0.02 s"):
+        record = controller.compute(q, dq, 0.02)
+    np.testing.assert_array_equal(record.tau, 0.0)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # only once per controller
+        controller.compute(q, dq, 0.03)

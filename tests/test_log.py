@@ -76,3 +76,129 @@ def test_steps_and_missing_file(tmp_path):
     np.savez(tmp_path / "other.npz", a=np.zeros(2))
     with pytest.raises(DataError, match="lacks"):
         RunLog.load(tmp_path / "other.npz")
+
+
+# -- LogRecorder: a log that grows with the run ----------------------------------------------------
+class _Row:
+    """A task's record at one tick, as the recorder reads it."""
+
+    def __init__(self, level: str, h: float, error=None, x=None, x_desired=None, units=()):
+        self.level, self.activation, self.x_units = level, h, units
+        self.error, self.x, self.x_desired = error, x, x_desired
+
+
+def test_recorder_grows_from_one_chunk_and_keeps_every_tick():
+    from taskstack.log import LogRecorder
+
+    recorder = LogRecorder(("a", "b"), capacity=4)
+    ticks = 37  # several doublings past the first 4
+    for k in range(ticks):
+        rows = {"pose": _Row("main", 1.0, error=np.full(3, k), units=("m", "m", "m"))}
+        if k >= 10:  # a task that appears later: NaN before
+            rows["late"] = _Row("top", 0.5, x=np.array([k, -k]))
+        directions = tuple((0.1 * i + k, 0.5) for i in range(1 + k // 20))  # widens at k = 20
+        recorder.append(
+            0.002 * k, np.full(2, k), np.zeros(2), np.full(2, -k), rows, 1 + k, k % 2,
+            [("f", directions)],
+        )  # fmt: skip
+        assert len(recorder) == k + 1
+    assert recorder._columns.capacity == 64  # 4 → 8 → 16 → 32 → 64: never the whole run ahead
+    log = recorder.log()
+    assert log.time.shape == (ticks,) and log.q.shape == (ticks, 2)
+    np.testing.assert_array_equal(log.q[:, 0], np.arange(ticks))
+    np.testing.assert_array_equal(log.error["pose"][:, 0], np.arange(ticks))
+    assert (
+        np.isnan(log.activation["late"][:10]).all() and (log.activation["late"][10:] == 0.5).all()
+    )
+    np.testing.assert_array_equal(log.x["late"][10:, 1], -np.arange(10, ticks))
+    assert log.singular_values["f"].shape == (ticks, 2)
+    assert np.isnan(log.singular_values["f"][:20, 1]).all()
+    np.testing.assert_allclose(log.singular_values["f"][20:, 1], 0.1 + np.arange(20, ticks))
+    np.testing.assert_array_equal(log.subsets, 1 + np.arange(ticks))
+    assert log.subsets.dtype.kind == "i" and log.levels == {"pose": "main", "late": "top"}
+    assert log.x_units == {"pose": ("m", "m", "m")}
+
+
+def test_recorder_refuses_one_name_for_two_sizes_and_logs_nothing_yet():
+    from taskstack.errors import TaskError
+    from taskstack.log import LogRecorder
+
+    recorder = LogRecorder(("a",))
+    empty = recorder.log()
+    assert empty.time.shape == (0,) and empty.q.shape == (0, 1)
+    recorder.append(0.0, np.zeros(1), np.zeros(1), np.zeros(1), {"t": _Row("l", 1.0, x=np.ones(2))})
+    with pytest.raises(TaskError, match="different x sizes"):
+        recorder.append(
+            0.1, np.zeros(1), np.zeros(1), np.zeros(1), {"t": _Row("l", 1.0, x=np.ones(3))}
+        )
+
+
+# -- RunLog.load: every bad file is a DataError that says what is wrong ---------------------------
+def _saved(tmp_path, **changes):
+    """A valid log's arrays with some replaced (None: removed), saved as one npz."""
+    path = _log().save_npz(tmp_path / "good.npz")
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    for key, value in changes.items():
+        key = key.replace("__", "/")
+        if value is None:
+            arrays.pop(key)
+        else:
+            arrays[key] = value
+    out = tmp_path / "changed.npz"
+    np.savez(out, **arrays)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda p: p.write_bytes(b"PK\x03\x04" + b"\x00" * 40) and p, "is not a run log"),
+        (lambda p: p.write_bytes(bytes(range(256)) * 4) and p, "is not a run log"),
+        (lambda p: (np.save(p.with_suffix(".npy"), np.zeros(3)), p.with_suffix(".npy"))[1],
+         "holds one array"),
+    ],
+    ids=["zip header only", "random bytes", "a plain .npy"],
+)  # fmt: skip
+def test_load_refuses_what_is_not_a_zip_of_arrays(tmp_path, make, message):
+    path = make(tmp_path / "bad.npz")
+    with pytest.raises(DataError, match=message) as info:
+        RunLog.load(path)
+    assert "allow_pickle" not in str(info.value)
+
+
+def test_load_refuses_a_truncated_file(tmp_path):
+    good = _log().save_npz(tmp_path / "log.npz").read_bytes()
+    for cut in (len(good) // 2, len(good) - 30, 100):
+        path = tmp_path / f"cut{cut}.npz"
+        path.write_bytes(good[:cut])
+        with pytest.raises(DataError, match="is not a run log"):
+            RunLog.load(path)
+
+
+def test_load_refuses_pickled_objects_without_advising_pickle(tmp_path):
+    path = _saved(tmp_path, joint_names=np.array([{"a": 1}, None], dtype=object))
+    with pytest.raises(DataError, match="Python objects") as info:
+        RunLog.load(path)
+    assert "allow_pickle" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"q": np.zeros((4, 2))}, r"q has shape \(4, 2\), expected \(5, 2\)"),
+        ({"tau": np.zeros((5, 3))}, r"tau has shape \(5, 3\), expected \(5, 2\)"),
+        ({"activation__late": np.zeros(3)}, "activation/late has 3 rows, expected 5"),
+        ({"error__pose:tool0": np.zeros((6, 3))}, "error/pose:tool0 has 6 rows"),
+        ({"engine__subsets": np.zeros(2)}, "engine/subsets has 2 rows"),
+        ({"time": np.zeros((5, 1))}, r"time has shape \(5, 1\)"),
+        ({"activation__late": None}, r"no activation for the tasks \['late'\]"),
+        ({"task_levels": np.array(["main"])}, "2 task names but 1 task levels"),
+        ({"tau": None}, r"lacks \['tau'\]"),
+    ],
+    ids=["q rows", "tau columns", "activation rows", "error rows", "engine rows", "time 2-D",
+         "activation missing", "levels missing", "tau missing"],
+)  # fmt: skip
+def test_load_refuses_inconsistent_arrays(tmp_path, changes, message):
+    with pytest.raises(DataError, match=message):
+        RunLog.load(_saved(tmp_path, **changes))

@@ -227,12 +227,12 @@ def test_joint_limits_option_keeps_bullets_speed_clamp(arm6):
     limited, free = make_sim(arm6, joint_limits=True), make_sim(arm6)
     try:
         tau = np.zeros(6)
-        tau[4] = -2000.0  # wrist_pitch: beyond 100 rad/s in one step
+        tau[4] = -1500.0  # wrist_pitch: beyond 100 rad/s in one step (below the runaway speed)
         for sim in (limited, free):
             sim.reset(np.zeros(6))
         a, b = limited.step(tau), free.step(tau)
         assert a.dq[4] == pytest.approx(-100.0)
-        assert b.dq[4] < -1000.0
+        assert b.dq[4] < -900.0
     finally:
         limited.close()
         free.close()

@@ -107,8 +107,82 @@ def test_singular_directions_are_logged(arm6, tmp_path):
     log = run(controller, registry().simulators.get_obj("integrator")(arm6), 0.02)
     sigma, h = log.singular_values["position"], log.singular_activation["position"]
     assert sigma.shape == h.shape == (10, 3)
+    controller.reset()  # a new run from t = 0 (time must not go backwards within one)
     record = controller.compute(log.q[0], log.dq[0], 0.0)
     np.testing.assert_allclose(sigma[0], [s for s, _ in record.engine.levels[0].directions])
     assert np.all(np.diff(sigma, axis=1) >= 0) and np.all((h >= 0) & (h <= 1))
     back = RunLog.load(log.save_npz(tmp_path / "log.npz"))
     np.testing.assert_array_equal(back.singular_activation["position"], h)
+
+
+# -- a run that stops early keeps its log ---------------------------------------------------------
+def _integrator(arm6):
+    return registry().simulators.get_obj("integrator")(arm6)
+
+
+def test_interrupted_run_keeps_the_ticks_that_ran_without_preallocating(arm6):
+    """Ctrl-C (KeyboardInterrupt) in the 31st tick of a run asked for 1e12 s: the exception
+    carries the 31 ticks logged, and nothing was allocated for the rest (the run starts at once)."""
+    from taskstack.runner import partial_log
+
+    controller = Controller(arm6, Stack([[JointPosture()]]))
+    count = []
+
+    def on_tick(record):
+        count.append(record.time)
+        if len(count) == 31:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(controller, _integrator(arm6), 1e12, on_tick=on_tick)
+    log = partial_log(info.value)
+    assert log is not None and log.q.shape == (31, 6) and info.value.stopped_tick == 30
+    np.testing.assert_allclose(log.time, np.arange(31) * 0.002, atol=1e-12)
+    assert info.value.stopped_time == pytest.approx(0.06)
+    assert log.error["posture"].shape == (31, 6)
+
+
+def test_divergence_keeps_the_log_and_names_the_tick(arm6):
+    from taskstack.errors import DivergenceError
+    from taskstack.runner import partial_log
+
+    class Push(JointPosture):  # a task gone wrong: an absurd command after 0.02 s
+        def command(self, state, t):
+            return super().command(state, t) + (1e9 if t >= 0.02 else 0.0)
+
+    controller = Controller(arm6, Stack([[Push()]]))
+    with pytest.raises(DivergenceError, match="diverged at t = ") as info:
+        run(controller, _integrator(arm6), 1.0)
+    log = partial_log(info.value)
+    assert len(log.time) == info.value.stopped_tick + 1 == 11  # the tick whose torque diverged
+    assert np.all(np.isfinite(log.q)) and np.abs(log.tau[-1]).max() > 1e6
+    if hasattr(info.value, "__notes__"):
+        assert "tick 10" in info.value.__notes__[0]
+
+
+def test_scenario_writes_the_partial_log_and_metrics_when_a_run_stops(tmp_path, monkeypatch):
+    """run_scenario with out=: an error mid-run leaves log.npz (loadable), log.csv and
+    metrics.json of the ticks that ran, marked "stopped"."""
+    import json
+
+    from taskstack import scenarios
+    from taskstack.log import RunLog
+    from taskstack.scenarios import run_scenario
+
+    original = scenarios.run
+
+    def stop_after_50(*args, **kwargs):
+        def on_tick(record):
+            if record.time >= 0.1:
+                raise RuntimeError("stopped by the test")
+
+        return original(*args, **{**kwargs, "on_tick": on_tick})
+
+    monkeypatch.setattr(scenarios, "run", stop_after_50)
+    with pytest.raises(RuntimeError, match="stopped by the test") as info:
+        run_scenario("ramped_lock", simulator="integrator", out=tmp_path / "out", plots=False)
+    assert [p.name for p in info.value.partial_files] == ["log.npz", "log.csv", "metrics.json"]
+    log = RunLog.load(tmp_path / "out" / "log.npz")
+    assert len(log.time) == 51
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["stopped"] is True and metrics["ticks"] == 51

@@ -261,3 +261,28 @@ def test_joint_limits_option_enforces_the_engines_limits(name):
         sim.close()
     assert q.max() <= upper + 0.05
     assert abs(q[-1] - upper) <= 0.01
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_every_simulator_detects_divergence(simulator):
+    """A runaway joint (beyond RUNAWAY_SPEED) and a non-finite state raise DivergenceError (a
+    SimulatorError) naming the time, on every simulator, the embedded integrator included."""
+    from taskstack.errors import DivergenceError, SimulatorError
+    from taskstack.simulation import RUNAWAY_SPEED
+
+    description, sim, _ = _setup(simulator, "arm6")
+    try:
+        sim.reset(np.array(description.home_q))
+        tau = np.zeros(len(description.home_q))
+        tau[-2] = 1e7  # a light wrist link: far beyond RUNAWAY_SPEED within a step
+        with pytest.raises(DivergenceError, match=r"diverged at t = 0.002 s") as info:
+            sim.step(tau)
+        assert isinstance(info.value, SimulatorError) and RUNAWAY_SPEED == 1e3
+        sim.reset(np.array(description.home_q))
+        with pytest.raises(DivergenceError, match="diverged"):
+            for _ in range(3):
+                sim.step(np.full(len(tau), 1e300))
+        state = sim.reset(np.array(description.home_q))  # usable again after a reset
+        assert np.all(np.isfinite(state.q))
+    finally:
+        sim.close()

@@ -308,3 +308,61 @@ def test_pinocchio_backend_refuses_another_joint_order(monkeypatch, arm6):
     monkeypatch.setattr(pin_model, "read_urdf", reversed_order)
     with pytest.raises(TaskError, match=r"robot 'arm6': Pinocchio .* orders the joints of .*arm6"):
         registry().dynamics.get_obj("pinocchio")(arm6)
+
+
+def _one_link(inertial: str) -> str:
+    return (
+        '<robot name="r"><link name="base"/><link name="arm">' + inertial + "</link>"
+        '<joint name="j" type="revolute"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
+
+
+def _inertial(mass: str = "1", **inertia: str) -> str:
+    values = {"ixx": "0.01", "ixy": "0", "ixz": "0", "iyy": "0.01", "iyz": "0", "izz": "0.01"}
+    values.update(inertia)
+    attributes = " ".join(f'{k}="{v}"' for k, v in values.items())
+    return f'<inertial><mass value="{mass}"/><inertia {attributes}/></inertial>'
+
+
+@pytest.mark.parametrize(
+    ("inertial", "message"),
+    [
+        (_inertial(mass="nan"), r"link 'arm' has <mass value='nan'>; a mass is a finite number"),
+        (_inertial(mass="-2"), r"link 'arm' has <mass value='-2'>"),
+        (_inertial(mass="heavy"), r"<mass value='heavy'>"),
+        (_inertial(ixx="inf"), r"link 'arm' has <inertia .*>; not finite numbers"),
+        (_inertial(iyz="x"), r"not finite numbers"),
+        (_inertial(ixx="-0.01"), r"is not positive semi-definite"),
+        (_inertial(ixy="0.02"), r"principal moments -0.01, 0.01, 0.03 .*not positive semi"),
+        (_inertial(izz="0.05"), r"breaks the triangle inequality"),
+    ],
+    ids=["mass NaN", "mass negative", "mass text", "inertia inf", "inertia text", "ixx < 0",
+         "indefinite", "triangle"],
+)  # fmt: skip
+def test_impossible_inertials_are_refused_naming_the_link(tmp_path, inertial, message):
+    with pytest.raises(TaskError, match=message):
+        parse_urdf(_one_link(inertial), tmp_path / "r.urdf")
+
+
+def test_possible_inertials_are_taken(tmp_path):
+    for inertial in (
+        _inertial(mass="0", ixx="0", iyy="0", izz="0"),  # massless
+        _inertial(ixx="0", iyy="0", izz="0"),  # a point mass
+        _inertial(ixx="0.01", iyy="0.01", izz="0.02"),  # a thin disc: izz = ixx + iyy exactly
+        _inertial(ixy="0.003", ixz="-0.002", iyz="0.001"),  # rotated principal axes
+        "<inertial/>",
+    ):
+        tree = parse_urdf(_one_link(inertial), tmp_path / "r.urdf")
+        assert {link.name: link for link in tree.links}["arm"].has_inertial
+
+
+def test_principal_moments_closed_form():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        X = rng.normal(size=(3, 3))
+        tensor = X @ X.T * rng.uniform(1e-4, 10.0)
+        got = taskstack.urdf._symmetric_eigenvalues(
+            tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]
+        )
+        np.testing.assert_allclose(got, np.linalg.eigvalsh(tensor), rtol=1e-9, atol=1e-12)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from taskstack._checks import as_array
-from taskstack.errors import MissingDependencyError, NonFiniteError, TaskstackError
+from taskstack.errors import DivergenceError, MissingDependencyError, TaskstackError
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
 from taskstack_mujoco.dynamics import joint_space_terms
@@ -121,9 +121,9 @@ class MujocoSimulator:
     def step(self, tau: np.ndarray) -> SimulatorState:
         """Apply tau (n,), N·m, for one step of dt (``mj_step``); return the new state.
 
-        Raises NonFiniteError if the simulation diverged: MuJoCo flagged a position, velocity or
-        acceleration as NaN or beyond 1e10 (its silent auto-reset is disabled), or the state is
-        not finite.
+        Raises DivergenceError (a SimulatorError and a NonFiniteError) if the simulation
+        diverged: MuJoCo flagged a position, velocity or acceleration as NaN or beyond 1e10 (its
+        silent auto-reset is disabled), the state is not finite, or a joint runs away.
         """
         tau = as_array("tau", tau, (len(self._joints.names),))
         data = self._data
@@ -135,7 +135,7 @@ class MujocoSimulator:
         data.time = self.time  # steps · dt, as the embedded integrator counts it
         finite = np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
         if self._bad_state_warnings() != flagged or not finite:
-            raise NonFiniteError(
+            raise DivergenceError(
                 f"MuJoCo simulation of {self._name!r} diverged at t = {self.time:.6g} s "
                 f"(tau = {tau}, q̈ = {data.qacc[self._joints.dof]}); reset() it to continue"
             )

@@ -35,7 +35,7 @@ first, q̇ ← q̇ + dt q̈, then the positions with the new velocity, q ← q +
 the scheme of the embedded ``integrator`` (one step agrees with it to ~1e-14). URDF effort limits are
 not applied to torques. The solver settings (``numSolverIterations``, ERP, CFM) act only on
 constraints and contacts, not on free motion. :meth:`PybulletSimulator.step` raises
-NonFiniteError when the state stops being finite.
+DivergenceError when the state stops being finite or runs away.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from taskstack._checks import as_array, as_positive
-from taskstack.errors import MissingDependencyError, NonFiniteError, TaskError, TaskstackError
+from taskstack.errors import DivergenceError, MissingDependencyError, TaskError, TaskstackError
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
 from taskstack.urdf import UrdfTree, read_urdf
@@ -245,8 +245,9 @@ class PybulletSimulator:
     def step(self, tau: np.ndarray) -> SimulatorState:
         """Apply tau (n,), N·m, for one step of dt; return the new state.
 
-        Raises NonFiniteError if the simulation diverged (a joint position or velocity is NaN or
-        infinite after the step); :meth:`reset` makes the simulator usable again.
+        Raises DivergenceError (a SimulatorError and a NonFiniteError) if the simulation diverged
+        (a joint position or velocity is NaN or infinite after the step, or a joint runs away);
+        :meth:`reset` makes the simulator usable again.
         """
         self._check_open()
         tau = as_array("tau", tau, (len(self._joints),))
@@ -256,13 +257,13 @@ class PybulletSimulator:
         self._client.stepSimulation()  # TORQUE_CONTROL torques act for this one step
         self._steps += 1
         self._time = self._steps * self._dt
-        state = self.state()
-        if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.dq))):
-            raise NonFiniteError(
+        try:
+            return self.state()
+        except DivergenceError as exc:
+            raise DivergenceError(
                 f"PyBullet simulation of {self._name!r} diverged at t = {self._time:.6g} s "
-                f"(tau = {tau}, q = {state.q}, q̇ = {state.dq}); reset() it to continue"
-            )
-        return state
+                f"(tau = {tau}): {exc}; reset() it to continue"
+            ) from None
 
     def dynamics_terms(self, q: np.ndarray, dq: np.ndarray) -> JointSpaceTerms:
         """A (n, n), b (n,) and g (n,) of Bullet's model at (q (n,) rad, q̇ (n,) rad/s).

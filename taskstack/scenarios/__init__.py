@@ -26,7 +26,7 @@ from taskstack.metrics import RunMetrics, summarize
 from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
-from taskstack.runner import run
+from taskstack.runner import partial_log, run
 from taskstack.scenarios.viewer import live_view
 from taskstack.simulation import JointFriction
 from taskstack.stack import Stack
@@ -138,6 +138,7 @@ def run_scenario(
     sim = registry().simulators.get_obj(simulator)(description, dt=sim_dt)
     on_tick = None
     viewer = None
+    summary = {"scenario": name, "robot": description.name, "simulator": simulator}
     try:
         if view:
             viewer, on_tick = live_view(sim)
@@ -151,6 +152,14 @@ def run_scenario(
             progress=progress,
             friction=spec.friction,
         )
+    except BaseException as exc:  # Ctrl-C, divergence, any error: write what ran, then re-raise
+        partial = partial_log(exc)
+        if folder is not None and partial is not None:
+            written = _write_outputs(folder, partial, controller, summary | {"stopped": True})
+            exc.partial_files = tuple(written)  # type: ignore[attr-defined]
+            if hasattr(exc, "add_note"):
+                exc.add_note("partial log written: " + ", ".join(str(p) for p in written))
+        raise
     finally:
         if viewer is not None:
             viewer.close()
@@ -158,20 +167,33 @@ def run_scenario(
     metrics = summarize(log, controller.model)
     files: list[Path] = []
     if folder is not None:
-        files.append(log.save_npz(folder / "log.npz"))
-        files.append(log.save_csv(folder / "log.csv"))
-        summary = {"scenario": name, "robot": description.name, "simulator": simulator}
-        (folder / "metrics.json").write_text(
-            json.dumps(summary | metrics.as_dict(), indent=2, allow_nan=False) + "\n",
-            encoding="utf-8",
-        )
-        files.append(folder / "metrics.json")
+        files = _write_outputs(folder, log, controller, summary, metrics)
         if plots:
             from taskstack.plots import plot_run
 
             title = f"{name} — {description.name} on {simulator}"
             files.extend(plot_run(log, controller.model, folder, title=title))
     return ScenarioResult(name, description.name, simulator, log, metrics, tuple(files))
+
+
+def _write_outputs(
+    folder: Path,
+    log: RunLog,
+    controller: Controller,
+    summary: dict[str, object],
+    metrics: RunMetrics | None = None,
+) -> list[Path]:
+    """``log.npz``, ``log.csv`` and (with at least one tick) ``metrics.json`` under ``folder``."""
+    files = [log.save_npz(folder / "log.npz"), log.save_csv(folder / "log.csv")]
+    if len(log.time) == 0:
+        return files
+    metrics = summarize(log, controller.model) if metrics is None else metrics
+    (folder / "metrics.json").write_text(
+        json.dumps(summary | metrics.as_dict(), indent=2, allow_nan=False) + "\n",
+        encoding="utf-8",
+    )
+    files.append(folder / "metrics.json")
+    return files
 
 
 def _output_folder(out: str | Path) -> Path:
