@@ -47,6 +47,8 @@ def _run(args: argparse.Namespace) -> int:
         out=out,
         progress=None if args.quiet else progress,
         view=args.view,
+        torque_limits="enforce" if args.enforce_torque_limits else "report",
+        saturate=args.saturate,
     )
     print(f"scenario {result.scenario} on robot {result.robot}, simulator {result.simulator}")
     print(result.metrics.table())
@@ -89,6 +91,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--view", action="store_true", help="watch live in the viewer (needs a display)"
     )
     run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument(
+        "--enforce-torque-limits",
+        action="store_true",
+        help="keep the torque within the robot's effort limits, lower priorities giving way first",
+    )
+    run.add_argument(
+        "--saturate", action="store_true", help="the simulated actuators saturate at those limits"
+    )
     run.set_defaults(handler=_run)
     listing = commands.add_parser("list", help="list what is registered, and the plugins")
     listing.set_defaults(handler=_list)

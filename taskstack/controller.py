@@ -40,6 +40,7 @@ from taskstack.errors import EmptyStackWarning, NonFiniteError, TaskError, TimeE
 from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
+from taskstack.saturation import TorqueLimits
 from taskstack.stack import Stack
 from taskstack.tasks.base import TaskEvaluation
 
@@ -82,12 +83,19 @@ class TorqueRecord:
         tasks: TaskRecord by block name, in priority order (a TaskGroup's blocks are named
             ``"<group>:<part>"``).
         engine: the engine's diagnostics (per-level rank and residual, subsets evaluated).
+        over_limit: the joints whose torque limit the stack's torque exceeded at this tick
+            (before any enforcement), by name.
+        level_scale: with ``torque_limits="enforce"``, the share of each level's part of the
+            torque that was kept (one per level, then one for the additive tasks), 1.0 where it
+            fit whole; () when nothing had to give way.
     """
 
     time: float
     tau: np.ndarray
     tasks: Mapping[str, TaskRecord]
     engine: EngineResult
+    over_limit: tuple[str, ...] = ()
+    level_scale: tuple[float, ...] = ()
 
 
 class Controller:
@@ -104,6 +112,11 @@ class Controller:
         engine: ``"fast"`` (:mod:`taskstack.engine`) or ``"reference"``
             (:mod:`taskstack.engine_reference`, the straightforward implementation, exact at any m
             and slow: for checking and benchmarking; it raises beyond its own max_transitioning).
+        torque_limits: ``"report"`` (every tick names the joints whose limit the torque exceeds:
+            ``record.over_limit``) or ``"enforce"`` (also bring the torque within the limits,
+            lower priorities giving way first, continuously: :mod:`taskstack.saturation`).
+        effort_limits: the limits, N·m: None for the robot's (its URDF's ``effort``), a mapping
+            joint name → limit overriding some, or one per joint.
     """
 
     def __init__(
@@ -116,6 +129,8 @@ class Controller:
         rank_rtol: float = DEFAULT_RANK_RTOL,
         max_subsets: int = DEFAULT_MAX_SUBSETS,
         engine: Literal["fast", "reference"] = "fast",
+        torque_limits: Literal["report", "enforce"] = "report",
+        effort_limits: Mapping[str, float] | Sequence[float] | None = None,
     ) -> None:
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         if not isinstance(self.robot, RobotDescription):
@@ -131,6 +146,10 @@ class Controller:
         if engine not in ("fast", "reference"):
             raise TaskError(f"engine must be 'fast' or 'reference', got {engine!r}")
         self.engine = engine
+        if torque_limits not in ("report", "enforce"):
+            raise TaskError(f"torque_limits must be 'report' or 'enforce', got {torque_limits!r}")
+        self.torque_limits = TorqueLimits.from_model(self.dynamics.model, effort_limits)
+        self.enforce_limits = torque_limits == "enforce"
         self._plan = TransitionPlan(max_subsets)
         if engine == "fast":
             warm_up()  # set-up, not the first tick, pays for loading the compiled kernels
@@ -221,6 +240,7 @@ class Controller:
                     demoting=roles.demoting,
                     demotion_weight=roles.weight,
                     left_out=dropped,
+                    parts=self.enforce_limits,
                     **self._solve_options,
                 )
                 self._fading = self._plan.fading_factor(result)
@@ -231,13 +251,22 @@ class Controller:
             _blame_non_finite(evaluated)
             raise
         tau = result.tau
+        extra = np.zeros(len(tau)) if additive or self.enforce_limits else tau
         for h, evaluation in additive:  # without priority: τ += h Jᵀ Λ f*  (spec §8)
             J = evaluation.jacobian
             Lam = np.linalg.pinv(J @ state.solve_mass(J.T), rcond=1e-9, hermitian=True)
-            tau = tau + h * (J.T @ (Lam @ evaluation.command))
-        if additive and not np.all(np.isfinite(tau)):
-            _blame_non_finite(evaluated)
-            raise NonFiniteError(f"additive tasks made the torque non-finite: {tau}")
+            extra = extra + h * (J.T @ (Lam @ evaluation.command))
+        if additive:
+            tau = tau + extra
+            if not np.all(np.isfinite(tau)):
+                _blame_non_finite(evaluated)
+                raise NonFiniteError(f"additive tasks made the torque non-finite: {tau}")
+        over = self.torque_limits.over(tau)
+        scale: tuple[float, ...] = ()
+        if over and self.enforce_limits:
+            parts = self._level_parts(state, levels, result)
+            limited = self.torque_limits.enforce(np.vstack([parts, extra[None]]))
+            tau, scale = limited.tau, limited.scale
         acceleration = state.solve_mass(tau)  # A⁻¹ τ
         records = {}
         for name, level_name, ramp, ev in evaluated:
@@ -255,7 +284,28 @@ class Controller:
                 x_desired=ev.x_desired,
                 x_units=ev.x_units,
             )
-        return TorqueRecord(time=t, tau=tau, tasks=MappingProxyType(records), engine=result)
+        names = self.torque_limits.joint_names
+        return TorqueRecord(
+            time=t,
+            tau=tau,
+            tasks=MappingProxyType(records),
+            engine=result,
+            over_limit=tuple(names[j] for j in over) if over else (),
+            level_scale=scale,
+        )
+
+    def _level_parts(
+        self, state: object, levels: Sequence[Sequence[Block]], result: EngineResult
+    ) -> np.ndarray:
+        """Each level's part of the engine's τ (levels, n): the fast engine's, or for the
+        reference engine the differences of the torques of the first k levels."""
+        if result.level_tau is not None:
+            return result.level_tau
+        cumulative = [np.zeros(len(result.tau))]
+        for k in range(1, len(levels) + 1):
+            partial = engine_reference.solve(state.mass, levels[:k], **self._solve_options)
+            cumulative.append(partial.tau)
+        return np.diff(np.array(cumulative), axis=0)
 
     def reset(self) -> None:
         """Forget the transition plan (which blocks the work bound combines exactly): call

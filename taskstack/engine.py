@@ -228,6 +228,10 @@ class EngineResult:
             exact IDVA without fading directions).
         approximated: transitioning blocks and fading directions combined by the ordered coupling
             instead of independently (0: the torque is exact IDVA).
+        level_tau: each level's part of τ (levels, n), N·m: the expectation of the torque it adds
+            to the levels above it, in their dynamically consistent null space; the rows sum to
+            τ, and the first k sum to the torque of the first k levels alone. None where not
+            asked for (``solve(parts=True)``) or not computed (the reference engine).
     """
 
     tau: np.ndarray
@@ -236,6 +240,7 @@ class EngineResult:
     dropped: int
     subsets_evaluated: int
     approximated: int = 0
+    level_tau: np.ndarray | None = None
 
 
 class TransitionRoles(NamedTuple):
@@ -393,6 +398,7 @@ def solve(
     paper_literal: bool = False,
     check: bool = True,
     left_out: int = 0,
+    parts: bool = False,
 ) -> EngineResult:
     """Joint torque of IDVA over ``levels`` (index 0 highest), see the module docstring.
 
@@ -418,6 +424,7 @@ def solve(
         check: validate the inputs (shapes, finiteness, ranges); the controller passes False for
             blocks it built from values it already checked.
         left_out: blocks at h = 0 the caller did not pass (counted in ``dropped``).
+        parts: also give each level's part of τ (``EngineResult.level_tau``; a few µs).
 
     Raises:
         ShapeError, NonFiniteError, ActivationError, MassMatrixError: invalid input.
@@ -435,7 +442,15 @@ def solve(
     if exact is None or demoting not in exact:
         demoting, demotion_weight = None, 0.0
     solver = _Solver(
-        mass, levels, method, rank_rtol, max_subsets, exact, demoting, float(demotion_weight)
+        mass,
+        levels,
+        method,
+        rank_rtol,
+        max_subsets,
+        exact,
+        demoting,
+        float(demotion_weight),
+        parts,
     )
     solver.dropped += left_out
     return solver.run()
@@ -618,8 +633,10 @@ class _Solver:
         exact: Collection[str] | None,
         demoting: str | None = None,
         demotion_weight: float = 0.0,
+        parts: bool = False,
     ) -> None:
         self.mass = mass
+        self.parts = parts  # compute each level's part of τ (EngineResult.level_tau)
         self.rank_rtol = rank_rtol
         self.max_subsets = max_subsets
         self.levels = levels
@@ -736,6 +753,8 @@ class _Solver:
             )
         )[::-1]
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
+        level_u = np.zeros((len(self.rows), n))  # each level's part of Σ_b w_b u_b
+        total = np.zeros(n)
         above: _Split | None = None
         for k, rows in enumerate(self.rows):
             if rows is None:
@@ -755,13 +774,17 @@ class _Solver:
                     mask[:, span] = on[:, j : j + 1]
             later = int(exact_below[k + 1]) if k + 1 < len(exact_below) else 0
             diagnostics.append(self._level(rows, batch, later, mask))
+            if self.parts:  # children inherit u and split their parent's weight
+                after = batch.w @ batch.u
+                level_u[k] = after - total
+                total = after
         if batch.size == 1:
             u_all = batch.u[0]
         else:  # every transitioning block on (any fading directions): the node at U = 0
             on = batch.w * (batch.node == 0) if above is not None else batch.w
             total = on.sum()
             u_all = on @ batch.u / total if total > 0.0 else batch.u[batch.all_on]
-        return self._result(batch.w @ batch.u, u_all, diagnostics, batch.size)
+        return self._result(batch.w @ batch.u, u_all, diagnostics, batch.size, level_u)
 
     def _result(
         self,
@@ -769,8 +792,10 @@ class _Solver:
         u_all: np.ndarray,
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]],
         leaves: int,
+        level_u: np.ndarray,
     ) -> EngineResult:
-        """τ = L u, with per-level diagnostics; ``u_all`` is the hierarchy with every block on."""
+        """τ = L u, with per-level diagnostics; ``u_all`` is the hierarchy with every block on,
+        ``level_u`` (levels, n) each level's part of u."""
         tau = self.mass.factor @ u
         if not math.isfinite(float(tau.sum())):  # NaN or inf anywhere makes the sum non-finite
             raise NonFiniteError(f"engine produced a non-finite torque {tau}; inputs were finite")
@@ -788,6 +813,7 @@ class _Solver:
             dropped=self.dropped,
             subsets_evaluated=leaves,
             approximated=self.approximated,
+            level_tau=level_u @ self.mass.factor.T if self.parts else None,
         )
 
     # -- every level at once -------------------------------------------------------------------
@@ -846,6 +872,7 @@ class _Solver:
             (0, 0, ()) for _ in rows
         ]
         u = np.zeros((size, n))
+        level_u = np.zeros((len(rows), n))  # each level's part of Σ_b w_b u_b
         P: np.ndarray | None = None
         if top:
             top_rows = slice(self.offsets[top[0]], self.offsets[top[-1] + 1])  # contiguous
@@ -861,7 +888,11 @@ class _Solver:
                 if L_inv is None:
                     return None
                 W = L_inv @ J
-                u[:] = W.T @ (L_inv @ f)
+                y = L_inv @ f
+                u[:] = W.T @ y
+                if self.parts:
+                    for k, span in zip(top, spans, strict=True):
+                        level_u[k] = W[span].T @ y[span]  # Σ_b w_b = 1
                 if tall:
                     P = _eye(n) - W.T @ W  # (n, n): the same in every branch
             else:
@@ -888,7 +919,11 @@ class _Solver:
                     if not np.all(norms2 * (self.rank_rtol * scale) < 1.0):
                         return None
                 W = L_inv @ (J[None] * mask[:, :, None])
-                u = (W.transpose(0, 2, 1) @ (L_inv @ (f * mask)[:, :, None]))[:, :, 0]
+                y = (L_inv @ (f * mask)[:, :, None])[:, :, 0]  # (B, rows)
+                u = np.einsum("brn,br->bn", W, y)
+                if self.parts:
+                    for k, span in zip(top, spans, strict=True):
+                        level_u[k] = weights @ np.einsum("brn,br->bn", W[:, span], y[:, span])
                 if tall:
                     P = _eye(n) - W.transpose(0, 2, 1) @ W
             for k in top:
@@ -905,6 +940,7 @@ class _Solver:
                 if du is None:
                     return None
                 u = u + du
+                level_u[last] = weights[0] * du
             else:
                 scale = np.full(size, level.norms2.sum()) if mask is None else mask @ level.norms2
                 if not np.all(scale > 0.0):
@@ -927,9 +963,12 @@ class _Solver:
                 if not ok.all():
                     return None
                 rhs = M.transpose(0, 2, 1) @ d[:, :, None]
-                u = u + (R_inv.transpose(0, 2, 1) @ (R_inv @ rhs))[:, :, 0]
+                du = (R_inv.transpose(0, 2, 1) @ (R_inv @ rhs))[:, :, 0]
+                u = u + du
+                level_u[last] = weights @ du
             diagnostics[last] = (level.J.shape[0], int(free_after_top[0]), ())
-        return self._result(weights @ u, u[0], diagnostics, size)  # leaf 0: every block on
+        # leaf 0: every block on
+        return self._result(weights @ u, u[0], diagnostics, size, level_u)
 
     def _fused_plain(self, present: list[int]) -> EngineResult | None:
         """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only."""
@@ -944,6 +983,7 @@ class _Solver:
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = [
             (0, 0, ()) for _ in rows
         ]
+        level_u = np.zeros((len(rows), n))
         u = np.zeros(n)
         P = None
         if top:
@@ -953,11 +993,14 @@ class _Solver:
             if L_inv is None:
                 return None
             W = L_inv @ J
-            u = W.T @ (L_inv @ f)
+            y = L_inv @ f
+            u = W.T @ y
             if tall:
                 P = _eye(n) - W.T @ W
-            for k in top:
+            for k, span in zip(top, spans, strict=True):
                 diagnostics[k] = (rows[k].J.shape[0], rows[k].J.shape[0], ())
+                if self.parts:
+                    level_u[k] = W[span].T @ y[span]  # the level's rows of the stacked solution
         if tall:
             level = rows[last]
             du, _, _ = _solve_branch(
@@ -966,8 +1009,9 @@ class _Solver:
             if du is None:
                 return None
             u = u + du
+            level_u[last] = du
             diagnostics[last] = (m_last, n - m_top, ())
-        return self._result(u, u, diagnostics, 1)
+        return self._result(u, u, diagnostics, 1, level_u)
 
     # -- one level ------------------------------------------------------------------------------
     def _level(

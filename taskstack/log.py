@@ -52,6 +52,8 @@ class RunLog:
             recorded).
         approximated: (T,) transitions combined by the ordered coupling at each tick because the
             work bound was reached (0: exact IDVA; empty if not recorded).
+        over_limit: (T, n) bool, the joints whose torque limit the stack's torque exceeded at
+            each tick, before any enforcement (empty if not recorded).
     """
 
     time: np.ndarray
@@ -69,6 +71,7 @@ class RunLog:
     singular_activation: dict[str, np.ndarray] = field(default_factory=dict)
     subsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     approximated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    over_limit: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
 
     @property
     def task_names(self) -> tuple[str, ...]:
@@ -109,6 +112,7 @@ class RunLog:
             arrays[f"singular_activation/{level}"] = self.singular_activation[level]
         arrays["engine/subsets"] = np.asarray(self.subsets)
         arrays["engine/approximated"] = np.asarray(self.approximated)
+        arrays["limits/over_limit"] = np.asarray(self.over_limit, dtype=bool)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, **arrays)
         return path
@@ -207,6 +211,11 @@ class RunLog:
                 for name in ("subsets", "approximated")
                 if f"engine/{name}" in data.files
             },
+            **(
+                {"over_limit": data["limits/over_limit"]}
+                if "limits/over_limit" in data.files
+                else {}
+            ),
             **per_task,
         )
 
@@ -232,6 +241,8 @@ class RunLog:
             value = getattr(self, key)
             if len(value):
                 columns.append((f"engine/{key}", value))
+        if self.over_limit.size:
+            columns.append(("limits/over_limit", self.over_limit))
         for key, value in columns:
             if value.ndim == 0 or len(value) != ticks:
                 problems.append(
@@ -333,10 +344,11 @@ class LogRecorder:
         subsets: int = 0,
         approximated: int = 0,
         singular: Iterable[tuple[str, tuple[tuple[float, float], ...]]] = (),
+        over_limit: Iterable[int] = (),
     ) -> None:
         """One tick: the state the controller saw (time s, q rad, q̇ rad/s), its torque (N·m),
-        its task records, the engine's work, and (level name, (σ, h) directions) per filtered
-        level."""
+        its task records, the engine's work, (level name, (σ, h) directions) per filtered level,
+        and the indices of the joints over their torque limit."""
         k = self._ticks
         columns = self._columns
         columns.grow(k + 1)
@@ -347,6 +359,10 @@ class LogRecorder:
         columns.get("tau", n)[k] = tau
         columns.get("engine/subsets")[k] = subsets
         columns.get("engine/approximated")[k] = approximated
+        over = columns.get("limits/over_limit", n)
+        over[k] = 0.0
+        for j in over_limit:
+            over[k, j] = 1.0
         for name, task in tasks.items():
             if name not in self._levels:
                 self._levels[name] = task.level
@@ -409,5 +425,6 @@ class LogRecorder:
             },
             subsets=column("engine/subsets").astype(int),
             approximated=column("engine/approximated").astype(int),
+            over_limit=column("limits/over_limit", self._n) > 0.0,
             **per_task,
         )

@@ -48,6 +48,8 @@ class RunMetrics:
         max_subsets_evaluated: the most ordinary hierarchical solves the engine made in one tick.
         approximated_ticks: ticks at which the work bound was reached and some transitions were
             combined by the ordered coupling instead of exactly (0: exact IDVA throughout).
+        ticks_over_torque_limit: ticks at which the stack's torque exceeded a joint's limit
+            (before any enforcement).
     """
 
     duration: float
@@ -59,6 +61,7 @@ class RunMetrics:
     tasks: dict[str, TaskMetrics]
     max_subsets_evaluated: int = 0
     approximated_ticks: int = 0
+    ticks_over_torque_limit: int = 0
 
     def as_dict(self) -> dict:
         """Plain dict, strict-JSON serialisable: NaN and ±inf become None."""
@@ -69,7 +72,8 @@ class RunMetrics:
         lines = [
             f"duration {self.duration:.3f} s, {self.ticks} ticks",
             f"max torque step between ticks  {self.max_torque_step:.4g} N·m",
-            f"max |torque| / effort limit     {self.torque_limit_ratio:.3f}",
+            f"max |torque| / effort limit     {self.torque_limit_ratio:.3f}"
+            f" ({self.ticks_over_torque_limit} ticks over a limit)",
             f"engine: up to {self.max_subsets_evaluated} solves a tick, "
             + (
                 "exact IDVA throughout"
@@ -124,4 +128,7 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         tasks=tasks,
         max_subsets_evaluated=int(log.subsets.max()) if len(log.subsets) else 0,
         approximated_ticks=int(np.count_nonzero(log.approximated)),
+        ticks_over_torque_limit=int(np.count_nonzero(log.over_limit.any(axis=1)))
+        if log.over_limit.size
+        else 0,
     )

@@ -34,6 +34,7 @@ def run(
     on_tick: Callable[[TorqueRecord], None] | None = None,
     progress: Callable[[float], None] | None = None,
     friction: JointFriction | None = None,
+    saturate: bool = False,
 ) -> RunLog:
     """Run ``controller`` on ``simulator`` for ``duration`` s and record every control tick.
 
@@ -44,6 +45,9 @@ def run(
         progress: called with the fraction done, about every 5 %.
         friction: joint friction subtracted from τ before every simulator step (the log keeps the
             commanded τ); None: frictionless, as the controller's model.
+        saturate: the actuators saturate: τ is clipped to the controller's torque limits before
+            the simulator applies it, the same way on every simulator (the log keeps the
+            commanded τ).
 
     The log grows with the run (nothing is allocated for ticks that have not run). If the run
     stops early — Ctrl-C (KeyboardInterrupt), a simulator that diverges (SimulatorError), any
@@ -74,6 +78,8 @@ def run(
     q_start = controller.robot.home_q if q0 is None else q0
     state = simulator.reset(np.array(q_start, dtype=float), dq0)
     recorder = LogRecorder(simulator.joint_names, capacity=min(ticks, LogRecorder.CHUNK))
+    names = list(simulator.joint_names)
+    ceiling = controller.torque_limits.limit if saturate else None
     report_every = max(1, ticks // 20)
     k = 0
     try:
@@ -95,11 +101,13 @@ def run(
                     )
                     if level.singular is not None
                 ],
+                [names.index(joint) for joint in record.over_limit],
             )
             if on_tick is not None:
                 on_tick(record)
+            commanded = record.tau if ceiling is None else np.clip(record.tau, -ceiling, ceiling)
             for _ in range(substeps):
-                applied = record.tau if friction is None else record.tau - friction.torque(state.dq)
+                applied = commanded if friction is None else commanded - friction.torque(state.dq)
                 state = simulator.step(applied)
             if progress is not None and ((k + 1) % report_every == 0 or k + 1 == ticks):
                 progress((k + 1) / ticks)

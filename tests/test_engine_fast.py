@@ -90,6 +90,23 @@ def test_fast_engine_equals_reference(seed, case):
         np.testing.assert_allclose(np.array(got.directions), np.array(want.directions), atol=1e-9)
 
 
+@pytest.mark.parametrize(("seed", "case"), list(itertools.product(range(4), range(len(CASES)))))
+def test_level_parts_sum_to_the_torque_of_the_first_levels(seed, case):
+    """``parts=True``: each level's part of τ; the first k parts sum to the reference's torque of
+    the first k levels alone (the levels below act in their null space), on every path."""
+    n, shape, moving, filtered = CASES[case]
+    rng = np.random.default_rng(100 * case + seed)
+    A = random_spd(rng, n)
+    levels = random_stack(rng, n, shape, moving, filtered)
+    fast = solve(A, levels, max_subsets=4096, parts=True)
+    assert solve(A, levels, max_subsets=4096).level_tau is None  # only when asked
+    assert fast.level_tau.shape == (len(levels), n)
+    np.testing.assert_allclose(fast.level_tau.sum(axis=0), fast.tau, rtol=1e-9, atol=1e-9)
+    cumulative = np.cumsum(fast.level_tau, axis=0)
+    for k in range(len(levels)):
+        assert relative(cumulative[k], engine_reference.solve(A, levels[: k + 1]).tau) <= RTOL
+
+
 def test_stops_where_no_freedom_is_left():
     """A full-rank level takes every degree of freedom: the levels below are not solved, and
     their transitions are not branched."""

@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -107,6 +108,8 @@ def run_scenario(
     plots: bool = True,
     progress: Callable[[float], None] | None = None,
     view: bool = False,
+    torque_limits: Literal["report", "enforce"] = "report",
+    saturate: bool = False,
 ) -> ScenarioResult:
     """Run ``scenario`` (a Scenario or a registered name) on ``simulator``.
 
@@ -118,6 +121,9 @@ def run_scenario(
             figures; nothing is written when None.
         progress: called with the fraction done.
         view: watch the run in the simulator's viewer at real-time pace (needs a display).
+        torque_limits: ``"report"`` or ``"enforce"`` the robot's torque limits in the controller
+            (:class:`~taskstack.controller.Controller`).
+        saturate: the simulated actuators saturate at those limits (:func:`~taskstack.runner.run`).
     """
     name = scenario if isinstance(scenario, str) else "scenario"
     spec: Scenario = (
@@ -132,7 +138,9 @@ def run_scenario(
     )
     context = ScenarioContext(description, controller_dynamics.model, q0, controller_dynamics)
     stack = spec.build(context)
-    controller = Controller(description, stack, dynamics=controller_dynamics)
+    controller = Controller(
+        description, stack, dynamics=controller_dynamics, torque_limits=torque_limits
+    )
     folder = None if out is None else _output_folder(out)
     sim_dt = spec.control_period if spec.sim_dt is None else spec.sim_dt
     sim = registry().simulators.get_obj(simulator)(description, dt=sim_dt)
@@ -151,6 +159,7 @@ def run_scenario(
             on_tick=on_tick,
             progress=progress,
             friction=spec.friction,
+            saturate=saturate,
         )
     except BaseException as exc:  # Ctrl-C, divergence, any error: write what ran, then re-raise
         partial = partial_log(exc)
