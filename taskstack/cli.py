@@ -49,12 +49,28 @@ def _run(args: argparse.Namespace) -> int:
         view=args.view,
         torque_limits="enforce" if args.enforce_torque_limits else "report",
         saturate=args.saturate,
+        faults=_faults(args),
     )
     print(f"scenario {result.scenario} on robot {result.robot}, simulator {result.simulator}")
     print(result.metrics.table())
     for path in result.files:
         print(f"  wrote {path}")
     return 0
+
+
+def _faults(args: argparse.Namespace) -> object:
+    """The run's Faults from the command line, or None when there are none."""
+    from taskstack.faults import Faults
+
+    faults = Faults(
+        mass_scale=args.mass_scale,
+        q_noise=args.q_noise,
+        dq_noise=args.dq_noise,
+        delay=args.delay,
+        drop=args.drop,
+        seed=args.seed,
+    )
+    return faults if faults != Faults(seed=args.seed) else None
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -99,6 +115,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument(
         "--saturate", action="store_true", help="the simulated actuators saturate at those limits"
     )
+    faults = run.add_argument_group("faults in the loop (taskstack.faults)")
+    faults.add_argument(
+        "--mass-scale", type=float, default=1.0, help="scale the simulated links' masses"
+    )
+    faults.add_argument("--q-noise", type=float, default=0.0, help="noise on q, rad (std)")
+    faults.add_argument("--dq-noise", type=float, default=0.0, help="noise on q̇, rad/s (std)")
+    faults.add_argument("--delay", type=int, default=0, help="state delay, ticks")
+    faults.add_argument("--drop", type=float, default=0.0, help="probability of a dropped tick")
+    faults.add_argument("--seed", type=int, default=0, help="seed of the faults' draws")
     run.set_defaults(handler=_run)
     listing = commands.add_parser("list", help="list what is registered, and the plugins")
     listing.set_defaults(handler=_list)

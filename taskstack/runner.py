@@ -17,6 +17,7 @@ import numpy as np
 from taskstack._checks import as_positive
 from taskstack.controller import Controller, TorqueRecord
 from taskstack.errors import SimulatorError, ValueRangeError
+from taskstack.faults import Faults
 from taskstack.log import LogRecorder, RunLog
 from taskstack.simulation import JointFriction, SimulatorBackend
 
@@ -35,6 +36,7 @@ def run(
     progress: Callable[[float], None] | None = None,
     friction: JointFriction | None = None,
     saturate: bool = False,
+    faults: Faults | None = None,
 ) -> RunLog:
     """Run ``controller`` on ``simulator`` for ``duration`` s and record every control tick.
 
@@ -48,6 +50,10 @@ def run(
         saturate: the actuators saturate: τ is clipped to the controller's torque limits before
             the simulator applies it, the same way on every simulator (the log keeps the
             commanded τ).
+        faults: noise, delay and dropped ticks between the simulator and the controller
+            (:class:`~taskstack.faults.Faults`; its model error is the simulator's own: build the
+            simulator from ``faults.simulated(robot)``). The log keeps the state the controller
+            saw and the torque it commanded.
 
     The log grows with the run (nothing is allocated for ticks that have not run). If the run
     stops early — Ctrl-C (KeyboardInterrupt), a simulator that diverges (SimulatorError), any
@@ -79,17 +85,21 @@ def run(
     state = simulator.reset(np.array(q_start, dtype=float), dq0)
     recorder = LogRecorder(simulator.joint_names, capacity=min(ticks, LogRecorder.CHUNK))
     names = list(simulator.joint_names)
+    feedback = None if faults is None else faults.feedback(len(names))
     ceiling = controller.torque_limits.limit if saturate else None
     report_every = max(1, ticks // 20)
     k = 0
     try:
         for k in range(ticks):
-            record = controller.compute(state.q, state.dq, state.time)
+            q_seen, dq_seen = (
+                (state.q, state.dq) if feedback is None else feedback.seen(state.q, state.dq)
+            )
+            record = controller.compute(q_seen, dq_seen, state.time)
             engine = record.engine
             recorder.append(
                 state.time,
-                state.q,
-                state.dq,
+                q_seen,
+                dq_seen,
                 record.tau,
                 record.tasks,
                 engine.subsets_evaluated,
@@ -105,7 +115,9 @@ def run(
             )
             if on_tick is not None:
                 on_tick(record)
-            commanded = record.tau if ceiling is None else np.clip(record.tau, -ceiling, ceiling)
+            commanded = record.tau if feedback is None else feedback.sent(record.tau)
+            if ceiling is not None:
+                commanded = np.clip(commanded, -ceiling, ceiling)
             for _ in range(substeps):
                 applied = commanded if friction is None else commanded - friction.torque(state.dq)
                 state = simulator.step(applied)

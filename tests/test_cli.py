@@ -100,3 +100,14 @@ def test_ctrl_c_exits_130_and_keeps_the_partial_log(tmp_path):
     assert "taskstack: interrupted at t = " in err and "(tick " in err and "log.npz" in err
     log = RunLog.load(folder / "log.npz")
     assert len(log.time) > 10 and np.all(np.isfinite(log.tau))
+
+
+def test_faults_and_torque_limits_from_the_command_line(capsys):
+    argv = ["run", "pose_step", "--sim", "integrator", "--quiet", "--mass-scale", "1.2",
+            "--q-noise", "1e-3", "--dq-noise", "1e-2", "--delay", "3", "--drop", "0.05",
+            "--seed", "4", "--enforce-torque-limits", "--saturate"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "ticks over a limit" in out and "pose_step on robot arm6" in out
+    assert main(["run", "pose_step", "--sim", "integrator", "--quiet", "--drop", "1.5"]) == 2
+    assert "drop must be a probability in [0, 1), got 1.5" in capsys.readouterr().err

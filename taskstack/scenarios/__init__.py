@@ -22,6 +22,7 @@ from taskstack._checks import as_positive
 from taskstack.controller import Controller
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
 from taskstack.errors import DataError, TaskError
+from taskstack.faults import Faults
 from taskstack.log import RunLog
 from taskstack.metrics import RunMetrics, summarize
 from taskstack.plugins import registry
@@ -110,6 +111,7 @@ def run_scenario(
     view: bool = False,
     torque_limits: Literal["report", "enforce"] = "report",
     saturate: bool = False,
+    faults: Faults | None = None,
 ) -> ScenarioResult:
     """Run ``scenario`` (a Scenario or a registered name) on ``simulator``.
 
@@ -124,6 +126,8 @@ def run_scenario(
         torque_limits: ``"report"`` or ``"enforce"`` the robot's torque limits in the controller
             (:class:`~taskstack.controller.Controller`).
         saturate: the simulated actuators saturate at those limits (:func:`~taskstack.runner.run`).
+        faults: a simulated robot that differs from the controller's model, noise, delay and
+            dropped ticks (:class:`~taskstack.faults.Faults`).
     """
     name = scenario if isinstance(scenario, str) else "scenario"
     spec: Scenario = (
@@ -143,7 +147,8 @@ def run_scenario(
     )
     folder = None if out is None else _output_folder(out)
     sim_dt = spec.control_period if spec.sim_dt is None else spec.sim_dt
-    sim = registry().simulators.get_obj(simulator)(description, dt=sim_dt)
+    simulated = description if faults is None else faults.simulated(description)
+    sim = registry().simulators.get_obj(simulator)(simulated, dt=sim_dt)
     on_tick = None
     viewer = None
     summary = {"scenario": name, "robot": description.name, "simulator": simulator}
@@ -160,6 +165,7 @@ def run_scenario(
             progress=progress,
             friction=spec.friction,
             saturate=saturate,
+            faults=faults,
         )
     except BaseException as exc:  # Ctrl-C, divergence, any error: write what ran, then re-raise
         partial = partial_log(exc)
