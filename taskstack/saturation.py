@@ -107,7 +107,14 @@ class TorqueLimits:
         )
         share = np.clip(_convex_qp(weights, A, b), 0.0, 1.0)  # round-off of the last step
         tau = share @ parts
-        return LimitedTorque(np.clip(tau, -self.limit, self.limit), tuple(share.tolist()), over)
+        # The active-set steps keep the limits to round-off; shrink uniformly what is left over
+        # (s = 0 fits, so a factor ≤ 1 does), so that τ = Σ s_k c_k holds exactly.
+        ratio = np.abs(tau) / self.limit
+        worst = float(ratio.max())
+        if worst > 1.0:
+            share = share / worst
+            tau = share @ parts
+        return LimitedTorque(tau, tuple(share.tolist()), over)
 
 
 #: Weight ratio between consecutive levels in :meth:`TorqueLimits.enforce`.

@@ -54,3 +54,18 @@ def test_short_run_prints_every_section_and_writes_the_docs(tmp_path, capsys):
     assert "## Why" in text and "(no analysis" not in text  # benchmarks/why.md, included
     for header in SECTIONS[:-1]:
         assert f"### {header}" in text, header
+
+
+def test_soak_script_runs_short(capsys):
+    """The soak benchmark's loop (insertions and removals included) in a few hundred ticks."""
+    path = SCRIPT.with_name("soak.py")
+    spec = importlib.util.spec_from_file_location("taskstack_bench_soak", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    try:
+        spec.loader.exec_module(module)
+        assert module.main(["--ticks", "1200", "--window", "200"]) == 0
+    finally:
+        del sys.modules[spec.name]
+    out = capsys.readouterr().out
+    assert "soak: 1200 ticks" in out and "end / start: median" in out
