@@ -155,7 +155,8 @@ class RunLog:
         what = f"{path} is not a run log written by RunLog.save_npz"
         try:
             data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, RuntimeError,
+                NotImplementedError) as exc:  # fmt: skip
             raise DataError(f"{what}: {_reason(exc)}") from None
         if not isinstance(data, np.lib.npyio.NpzFile):  # a plain .npy array
             raise DataError(f"{what}: it holds one array, not the arrays of a run log")
@@ -165,13 +166,17 @@ class RunLog:
                 raise DataError(f"{what}: it lacks {sorted(missing)}")
             try:
                 log = cls._from_arrays(data)
-            except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            except (KeyError, ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile,
+                    zlib.error, RuntimeError, NotImplementedError) as exc:  # fmt: skip
                 raise DataError(f"{what}: {_reason(exc)}") from None
         log._check_consistent(what)
         return log
 
     @classmethod
     def _from_arrays(cls, data: np.lib.npyio.NpzFile) -> RunLog:
+        for key in ("task_names", "joint_names"):
+            if data[key].ndim != 1:
+                raise ValueError(f"{key} has shape {data[key].shape}, expected a list of names")
         names = [str(n) for n in data["task_names"]]
         levels = [str(lv) for lv in data["task_levels"]] if "task_levels" in data.files else []
         if len(levels) != len(names):
@@ -225,6 +230,24 @@ class RunLog:
         problems = []
         if self.time.ndim != 1:
             problems.append(f"time has shape {self.time.shape}, expected (T,)")
+        numeric = {"time": self.time, "q": self.q, "dq": self.dq, "tau": self.tau}
+        numeric |= {f"activation/{k}": v for k, v in self.activation.items()}
+        for kind in _PER_TASK:
+            numeric |= {f"{kind}/{k}": v for k, v in getattr(self, kind).items()}
+        for key, value in numeric.items():
+            if value.dtype.kind not in "fiu":
+                problems.append(f"{key} holds {value.dtype} values, not real numbers")
+        for key, value in self.activation.items():
+            if value.ndim != 1:
+                problems.append(f"activation/{key} has shape {value.shape}, expected (T,)")
+        for kind in _PER_TASK:
+            for key, value in getattr(self, kind).items():
+                if value.ndim != 2:
+                    problems.append(f"{kind}/{key} has shape {value.shape}, expected (T, m)")
+        if self.over_limit.size and self.over_limit.shape != (ticks, n):
+            problems.append(
+                f"limits/over_limit has shape {self.over_limit.shape}, expected ({ticks}, {n})"
+            )
         for key in ("q", "dq", "tau"):
             if getattr(self, key).shape != (ticks, n):
                 problems.append(
@@ -393,20 +416,23 @@ class LogRecorder:
         self._ticks = k + 1
 
     def log(self) -> RunLog:
-        """The RunLog of every tick appended so far (views of the recorder's arrays)."""
+        """The RunLog of every tick appended so far (read-only views of the recorder's
+        arrays: later ticks do not change it)."""
         T = self._ticks
-        arrays = self._columns.arrays
+        arrays = {}
+        for key, array in self._columns.arrays.items():
+            view = array[:T]
+            view.setflags(write=False)
+            arrays[key] = view
 
         def column(key: str, width: int | None = None) -> np.ndarray:
             if key in arrays:
-                return arrays[key][:T]
+                return arrays[key]
             return np.zeros((T,) if width is None else (T, width))
 
         per_task = {
             kind: {
-                name: arrays[f"{kind}/{name}"][:T]
-                for name in self._tasks
-                if f"{kind}/{name}" in arrays
+                name: arrays[f"{kind}/{name}"] for name in self._tasks if f"{kind}/{name}" in arrays
             }
             for kind in _PER_TASK
         }
@@ -417,11 +443,19 @@ class LogRecorder:
             column("tau", self._n),
             joint_names=self.joint_names,
             levels=dict(self._levels),
-            activation={name: arrays[f"activation/{name}"][:T] for name in self._tasks},
+            activation={
+                name: arrays.get(f"activation/{name}", np.full(T, np.nan)) for name in self._tasks
+            },
             x_units=dict(self._units),
-            singular_values={lv: arrays[f"singular_values/{lv}"][:T] for lv in self._singular},
+            singular_values={
+                lv: arrays[f"singular_values/{lv}"]
+                for lv in self._singular
+                if f"singular_values/{lv}" in arrays
+            },
             singular_activation={
-                lv: arrays[f"singular_activation/{lv}"][:T] for lv in self._singular
+                lv: arrays[f"singular_activation/{lv}"]
+                for lv in self._singular
+                if f"singular_activation/{lv}" in arrays
             },
             subsets=column("engine/subsets").astype(int),
             approximated=column("engine/approximated").astype(int),

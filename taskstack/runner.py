@@ -88,9 +88,10 @@ def run(
     feedback = None if faults is None else faults.feedback(len(names))
     ceiling = controller.torque_limits.limit if saturate else None
     report_every = max(1, ticks // 20)
-    k = 0
+    k, tick_time = 0, state.time
     try:
         for k in range(ticks):
+            tick_time = state.time
             q_seen, dq_seen = (
                 (state.q, state.dq) if feedback is None else feedback.seen(state.q, state.dq)
             )
@@ -124,19 +125,20 @@ def run(
             if progress is not None and ((k + 1) % report_every == 0 or k + 1 == ticks):
                 progress((k + 1) / ticks)
     except BaseException as exc:  # Ctrl-C, divergence, any error: keep what ran
-        _keep_partial(exc, recorder.log(), k, state.time)
+        _keep_partial(exc, recorder.log(), k, tick_time)
         raise
     return recorder.log()
 
 
 def _keep_partial(exc: BaseException, log: RunLog, tick: int, time: float) -> None:
     """Attach the log of the ticks that ran to ``exc`` (``exc.partial_log``, with
-    ``exc.stopped_tick`` and ``exc.stopped_time`` s), and say so in its notes."""
+    ``exc.stopped_tick``, the index of the tick it stopped in, and ``exc.stopped_time`` s, that
+    tick's time), and say so in its notes. The log holds that tick if its torque was computed."""
     exc.partial_log = log  # type: ignore[attr-defined]
     exc.stopped_tick = tick  # type: ignore[attr-defined]
     exc.stopped_time = time  # type: ignore[attr-defined]
     note = (
-        f"the run stopped at t = {time:.6g} s (tick {tick}); the {len(log.time)} ticks before "
+        f"the run stopped at t = {time:.6g} s (tick {tick}); its {len(log.time)} ticks logged "
         f"are kept in the exception's partial_log"
     )
     if hasattr(exc, "add_note"):  # Python ≥ 3.11

@@ -9,7 +9,7 @@ The torque of a stack is a sum of per-level parts c_k, each in the dynamically c
 space of the levels above it (:attr:`taskstack.engine.EngineResult.level_tau`): scaling a level's
 part leaves the accelerations of the levels above untouched. :meth:`TorqueLimits.enforce` keeps a
 share s_k ∈ [0, 1] of each part, ``τ = Σ_k s_k c_k``, with |τ_j| ≤ limit_j, chosen as the unique
-minimiser of ``Σ_k w_k (1 − s_k)²`` with priority weights ``w_k = ρ^(K−1−k) |c_k|²`` (ρ = 1000 per
+minimiser of ``Σ_k w_k (1 − s_k)²`` with priority weights ``w_k = ρ^(K−1−k) |c_k|²`` (ρ = 100 per
 level, the top level heaviest): when the sum fits, every s_k = 1; otherwise lower priorities give
 way first — a level gives up about ρ times less torque than the level below it, so the levels
 above keep their task accelerations to within that ratio — and, the minimiser of a strictly convex function
@@ -91,21 +91,21 @@ class TorqueLimits:
         over = self.over(total)
         if not over:
             return LimitedTorque(total, (1.0,) * len(parts), ())
-        count = len(parts)
-        ratio = min(PRIORITY_RATIO, 1e12 ** (1.0 / max(count - 1, 1)))
-        # ρ per level, times |c_k|²: the torque a level gives up is ρ times less than the level
-        # below gives, whatever their sizes (a zero part keeps weight 1: its share does nothing).
         size2 = np.einsum("kn,kn->k", parts, parts)
-        weights = ratio ** np.arange(count - 1, -1, -1, dtype=float) * np.where(
-            size2 > 0.0, size2, 1.0
-        )
+        present = np.flatnonzero(size2 > 0.0)  # a zero part keeps its share 1: it adds nothing
+        count = len(present)
+        # ρ per level (top heaviest), times |c_k|²: the torque a level gives up is about ρ times
+        # less than the level below gives, whatever their sizes.
+        rank = np.arange(count - 1, -1, -1, dtype=float)
+        weights = PRIORITY_RATIO**rank * size2[present]
         finite = np.isfinite(self.limit)
-        C = parts.T[finite]  # (joints with a limit, k): τ = C s
+        C = parts[present].T[finite]  # (joints with a limit, k): τ = C s
         A = np.vstack([C, -C, np.eye(count), -np.eye(count)])
         b = np.concatenate(
             [self.limit[finite], self.limit[finite], np.ones(count), np.zeros(count)]
         )
-        share = np.clip(_convex_qp(weights, A, b), 0.0, 1.0)  # round-off of the last step
+        share = np.ones(len(parts))
+        share[present] = np.clip(_convex_qp(weights, A, b), 0.0, 1.0)  # round-off of the end
         tau = share @ parts
         # The active-set steps keep the limits to round-off; shrink uniformly what is left over
         # (s = 0 fits, so a factor ≤ 1 does), so that τ = Σ s_k c_k holds exactly.
@@ -117,42 +117,44 @@ class TorqueLimits:
         return LimitedTorque(tau, tuple(share.tolist()), over)
 
 
-#: Weight ratio between consecutive levels in :meth:`TorqueLimits.enforce`.
-PRIORITY_RATIO = 1e3
+#: Weight ratio between consecutive levels in :meth:`TorqueLimits.enforce` (larger: closer to
+#: strict priorities, and steeper as a level starts to give way).
+PRIORITY_RATIO = 100.0
 
 
 def _convex_qp(weights: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """min Σ w_k (1 − s_k)² subject to A s ≤ b, from the feasible s = 0 (b ≥ 0): the primal
-    active-set method (Nocedal and Wright, Algorithm 16.3), every iterate feasible. Returns the
-    minimiser (k,), or the last feasible iterate if a degenerate problem exhausts the
-    iterations."""
+    active-set method (Nocedal and Wright, Algorithm 16.3), every iterate feasible. Each step is
+    taken in the coordinates z = √w s (well scaled whatever the weights): the unconstrained step
+    projected on the null space of the working rows, by an SVD that also finds their rank.
+    Returns the minimiser (k,), or the last feasible iterate if a degenerate problem exhausts
+    the iterations."""
     k = len(weights)
-    H = 2.0 * weights
-    g = -2.0 * weights  # gradient of the objective at s: H s + g
+    root = np.sqrt(weights / weights.max())  # the objective scaled to max weight 1: same minimiser
+    scaled_rows = A / root  # constraints in z: (A D⁻¹) z ≤ b
     s = np.zeros(k)
     working: list[int] = []  # constraints held as equalities
-    for _ in range(10 * (len(b) + k)):
-        gradient = H * s + g
-        rows = A[working]
-        m = len(working)
-        kkt = np.zeros((k + m, k + m))
-        kkt[:k, :k] = np.diag(H)
-        kkt[:k, k:] = rows.T
-        kkt[k:, :k] = rows
-        rhs = np.concatenate([-gradient, np.zeros(m)])
-        try:  # exact where the working rows are independent (lstsq would truncate: H spans ρ^K)
-            solution = np.linalg.solve(kkt, rhs)
-        except np.linalg.LinAlgError:
-            solution = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
-        step, multipliers = solution[:k], solution[k:]
-        if np.abs(step).max(initial=0.0) <= 1e-10:  # shares are in [0, 1]
-            if m == 0 or multipliers.min() >= -1e-12 * np.abs(multipliers).max(initial=1.0):
+    for _ in range(4 * (len(b) + k)):
+        z_gradient = root * (s - 1.0)  # ∇ of ½‖D (s − 1)‖² in z
+        if working:
+            rows = scaled_rows[working]
+            _, singular, Vt = np.linalg.svd(rows, full_matrices=False)
+            basis = Vt[singular > 1e-12 * singular.max()]  # the working rows' span, in z
+            step_z = -(z_gradient - basis.T @ (basis @ z_gradient))
+        else:
+            rows, step_z = scaled_rows[:0], -z_gradient
+        if np.abs(step_z).max(initial=0.0) <= 1e-12 * max(1.0, np.abs(z_gradient).max()):
+            if not working:
                 return s
-            working.pop(int(np.argmin(multipliers)))  # leave the most binding wrong-signed one
+            multipliers = np.linalg.lstsq(rows.T, -z_gradient, rcond=None)[0]
+            if multipliers.min() >= -1e-10 * max(1.0, np.abs(multipliers).max()):
+                return s
+            working.pop(int(np.argmin(multipliers)))  # leave the most wrongly signed one
             continue
+        step = step_z / root
         length, blocking = 1.0, -1
         moving = A @ step
-        for i in np.flatnonzero(moving > 1e-15):
+        for i in np.flatnonzero(moving > 0.0):
             if i in working:
                 continue
             room = (b[i] - A[i] @ s) / moving[i]

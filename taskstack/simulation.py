@@ -61,12 +61,14 @@ class SimulatorState:
     dq: np.ndarray
 
     def __post_init__(self) -> None:
-        total = float(np.sum(self.q)) + float(np.sum(self.dq))
-        if math.isfinite(total) and float(np.max(np.abs(self.dq), initial=0.0)) <= RUNAWAY_SPEED:
+        finite = bool(np.isfinite(self.q).all() and np.isfinite(self.dq).all())
+        if not math.isfinite(self.time):
+            raise DivergenceError(f"the simulation's time is not finite: {self.time}")
+        if finite and float(np.max(np.abs(self.dq), initial=0.0)) <= RUNAWAY_SPEED:
             return
         with np.printoptions(precision=4):
             state = f"q = {np.asarray(self.q)} rad, q̇ = {np.asarray(self.dq)} rad/s"
-        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.dq))):
+        if not finite:
             raise DivergenceError(f"the simulation diverged at t = {self.time:.6g} s: {state}")
         j = int(np.argmax(np.abs(self.dq)))
         raise DivergenceError(

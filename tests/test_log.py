@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 
 import numpy as np
@@ -202,3 +203,48 @@ def test_load_refuses_pickled_objects_without_advising_pickle(tmp_path):
 def test_load_refuses_inconsistent_arrays(tmp_path, changes, message):
     with pytest.raises(DataError, match=message):
         RunLog.load(_saved(tmp_path, **changes))
+
+
+def test_load_gives_data_error_for_any_bit_flip(tmp_path):
+    """Random single-bit corruptions of a saved log: it loads, or DataError — never another
+    exception (compression method, encryption flag, CRC, sizes, array headers)."""
+    good = bytearray(_log().save_npz(tmp_path / "log.npz").read_bytes())
+    rng = np.random.default_rng(0)
+    path = tmp_path / "flipped.npz"
+    for _ in range(400):
+        data = bytearray(good)
+        offset = int(rng.integers(len(data)))
+        data[offset] ^= 1 << int(rng.integers(8))
+        path.write_bytes(bytes(data))
+        with contextlib.suppress(DataError):
+            RunLog.load(path)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"task_names": np.array("pose:tool0")}, "task_names has shape"),
+        ({"time": np.array(["a"] * 5)}, "time holds <U1 values, not real numbers"),
+        ({"activation__late": np.zeros((5, 2))}, r"activation/late has shape \(5, 2\)"),
+        ({"error__pose:tool0": np.zeros(5)}, r"error/pose:tool0 has shape \(5,\)"),
+        ({"q": np.zeros((5, 2), dtype=complex)}, "q holds complex128 values"),
+        ({"limits__over_limit": np.zeros((5, 3), dtype=bool)}, r"over_limit has shape \(5, 3\)"),
+    ],
+    ids=["0-d names", "text time", "2-D activation", "1-D error", "complex q", "limits width"],
+)
+def test_load_refuses_arrays_of_the_wrong_kind(tmp_path, changes, message):
+    with pytest.raises(DataError, match=message):
+        RunLog.load(_saved(tmp_path, **changes))
+
+
+def test_recorder_logs_are_read_only_snapshots():
+    from taskstack.log import LogRecorder
+
+    recorder = LogRecorder(("a",), capacity=8)
+    row = {"t": _Row("l", 1.0, x=np.ones(1))}
+    recorder.append(0.0, np.zeros(1), np.zeros(1), np.ones(1), row)
+    early = recorder.log()
+    with pytest.raises(ValueError, match="read-only"):
+        early.tau[0, 0] = 99.0
+    recorder.append(0.1, np.zeros(1), np.zeros(1), np.full(1, 2.0), row)
+    assert early.tau.shape == (1, 1) and recorder.log().tau[1, 0] == 2.0

@@ -186,3 +186,20 @@ def test_scenario_writes_the_partial_log_and_metrics_when_a_run_stops(tmp_path, 
     assert len(log.time) == 51
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert metrics["stopped"] is True and metrics["ticks"] == 51
+
+
+def test_stopped_tick_and_time_name_the_same_tick(arm6):
+    """Stopped in the progress callback (after tick 24's step): tick 24, its time 0.048 s, and
+    the log holds ticks 0..24."""
+    from taskstack.runner import partial_log
+
+    controller = Controller(arm6, Stack([[JointPosture()]]))
+
+    def progress(fraction):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(controller, _integrator(arm6), 1.0, progress=progress)  # first report after tick 24
+    log = partial_log(info.value)
+    assert info.value.stopped_tick == len(log.time) - 1 == 24
+    assert info.value.stopped_time == pytest.approx(log.time[-1]) == pytest.approx(0.048)

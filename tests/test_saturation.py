@@ -10,7 +10,7 @@ from taskstack import Controller, JointPosture, Level, Position, Stack
 from taskstack.errors import TaskError, UnknownJointError, ValueRangeError
 from taskstack.plugins import registry
 from taskstack.runner import run
-from taskstack.saturation import TorqueLimits
+from taskstack.saturation import PRIORITY_RATIO, TorqueLimits
 
 
 def test_limits_from_the_model_and_overrides(arm6, dynamics):
@@ -39,16 +39,17 @@ def test_enforce_keeps_what_fits_and_scales_from_the_bottom():
     np.testing.assert_allclose(inside.tau, parts.sum(axis=0) * 0.5)
     assert inside.scale == (1.0, 1.0, 1.0) and inside.over == ()
     out = limits.enforce(parts)  # joint 0: 6 + 3 + 4 = 13 > 10
-    # The bottom gives way: 3 N·m of 4 (the level above gives 1/1000 of that, the top 1e-6).
+    # The bottom gives way: about 3 N·m of 4 (the levels above give ~1/ρ of that, ρ = 100).
     assert out.over == (0,)
-    assert out.scale == pytest.approx((1.0, 1.0, 0.25), abs=1e-3)
+    assert out.scale == pytest.approx((1.0, 1.0, 0.25), abs=2e-2)
     # At the optimum the shares given up follow c_kj / w_k, w_k = ρ^(K−1−k) |c_k|²: in N·m on the
     # limited joint, the middle level gives up ρ⁻¹ |c_1j|²/|c_1|² / (|c_2j|²/|c_2|²) of the bottom's.
     given_up = (1.0 - np.array(out.scale)) * parts[:, 0]
     norms2 = (parts**2).sum(axis=1)
-    expected = (parts[1, 0] ** 2 / norms2[1]) / (parts[2, 0] ** 2 / norms2[2]) / 1e3
+    expected = (parts[1, 0] ** 2 / norms2[1]) / (parts[2, 0] ** 2 / norms2[2]) / PRIORITY_RATIO
     assert given_up[1] / given_up[2] == pytest.approx(expected, rel=1e-3)
-    assert abs(out.tau[0]) == pytest.approx(10.0) and np.all(np.abs(out.tau) <= limits.limit)
+    assert abs(out.tau[0]) == pytest.approx(10.0)
+    assert np.all(np.abs(out.tau) <= limits.limit * (1 + 1e-12))
     np.testing.assert_allclose(out.tau, np.array(out.scale) @ parts)
     too_much = limits.enforce(parts * 3.0)  # even the top part alone (18) does not fit
     assert too_much.scale == pytest.approx((10.0 / 18.0, 0.0, 0.0), abs=1e-6)
@@ -76,7 +77,7 @@ def test_enforce_takes_the_largest_share_and_is_continuous():
         if previous is not None:
             largest_step = max(largest_step, float(np.abs(out.tau - previous).max()))
         previous = out.tau
-    assert largest_step < 0.05  # parts move by ~0.002 per step: no jump anywhere
+    assert largest_step < 0.5  # parts move by ~0.005 per step: no jump (steep, see the module)
 
 
 def _stack(robot) -> tuple[Stack, Position]:
@@ -119,14 +120,14 @@ def test_controller_reports_and_enforces_with_the_top_level_untouched(arm6):
     assert np.all(np.abs(limited.tau) <= limit * (1 + 1e-12))
     top, bottom = limited.level_scale[0], limited.level_scale[1]
     given_up = np.abs(np.array([1.0 - top, 1.0 - bottom])[:, None] * parts).max(axis=1)
-    assert given_up[0] <= 2e-3 * given_up[1] and 0.0 <= bottom < 1.0
+    assert given_up[0] <= 3.0 / PRIORITY_RATIO * given_up[1] and 0.0 <= bottom < 1.0
     name = f"position:{arm6.tool_frame}"
     f_hat = unlimited.tasks[name].acceleration_error  # ≈ 0: the position level is met
     change = np.abs(limited.tasks[name].acceleration_error - f_hat).max()
     posture_change = np.abs(
         limited.tasks["posture"].acceleration_error - unlimited.tasks["posture"].acceleration_error
     ).max()
-    assert change <= 2e-3 * posture_change  # the level above keeps its acceleration (to 1/ρ)
+    assert change <= 3.0 / PRIORITY_RATIO * posture_change  # the level above keeps (to ~1/ρ)
 
 
 @pytest.mark.parametrize("robot_name", ["arm6", "panda"])

@@ -170,6 +170,8 @@ def run_scenario(
     except BaseException as exc:  # Ctrl-C, divergence, any error: write what ran, then re-raise
         partial = partial_log(exc)
         if folder is not None and partial is not None:
+            for stale in (folder / "metrics.json", *folder.glob("*.png")):  # an earlier run's
+                stale.unlink(missing_ok=True)
             written = _write_outputs(folder, partial, controller, summary | {"stopped": True})
             exc.partial_files = tuple(written)  # type: ignore[attr-defined]
             if hasattr(exc, "add_note"):

@@ -91,6 +91,11 @@ class JointLimits(TaskGroup):
                 raise ValueRangeError(
                     f"joint {joint!r} has no finite limits; give lower= and upper="
                 )
+            if not lower[i] < upper[i]:
+                raise ValueRangeError(
+                    f"joint {joint!r}: lower limit {lower[i]:g} rad must be below the upper "
+                    f"limit {upper[i]:g} rad"
+                )
             if not 0.0 < buffer[i] <= (upper[i] - lower[i]) / 2:
                 raise ValueRangeError(
                     f"joint {joint!r}: buffer must be in (0, (upper − lower)/2] = "
