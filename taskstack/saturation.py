@@ -19,6 +19,12 @@ everything — cannot be continuous: where a lower part cancels part of an upper
 fit while the upper part alone does not.) If even the top level's part does not fit, it is scaled
 down too, its task accelerations (and the share of gravity compensation it carries) shrinking in
 proportion.
+
+Measured limits of this choice: the minimiser is continuous but can be steep — on random paths of
+the parts (K = 2..5, 7 joints) the limited torque moved up to ~500 times faster than the parts
+where the binding joint changes and a level that contributes little to it takes up the room — and
+a call costs 0.5 ms (median; p99 2.6 ms) when the limits bind. Finer shares (per joint and level)
+or a rate limit on the shares are what would make it smooth and cheap.
 """
 
 from __future__ import annotations
