@@ -347,14 +347,24 @@ def test_impossible_inertials_are_refused_naming_the_link(tmp_path, inertial, me
 
 def test_possible_inertials_are_taken(tmp_path):
     for inertial in (
-        _inertial(mass="0", ixx="0", iyy="0", izz="0"),  # massless
         _inertial(ixx="0", iyy="0", izz="0"),  # a point mass
         _inertial(ixx="0.01", iyy="0.01", izz="0.02"),  # a thin disc: izz = ixx + iyy exactly
         _inertial(ixy="0.003", ixz="-0.002", iyz="0.001"),  # rotated principal axes
-        "<inertial/>",
     ):
         tree = parse_urdf(_one_link(inertial), tmp_path / "r.urdf")
-        assert {link.name: link for link in tree.links}["arm"].has_inertial
+        arm = {link.name: link for link in tree.links}["arm"]
+        assert arm.has_inertial and arm.mass == 1.0
+
+
+@pytest.mark.parametrize(
+    "inertial", [_inertial(mass="0", ixx="0", iyy="0", izz="0"), "<inertial/>", ""],
+    ids=["mass 0", "empty inertial", "no inertial"],
+)  # fmt: skip
+def test_a_joint_that_moves_no_mass_is_refused_by_name(tmp_path, inertial):
+    """One rule for every backend: a movable joint with no mass beyond it would make A singular
+    (Pinocchio), be refused (MuJoCo) or get an invented 1 kg (PyBullet)."""
+    with pytest.raises(TaskError, match=r"joint 'j' moves no mass: no link beyond it \(arm\)"):
+        parse_urdf(_one_link(inertial), tmp_path / "r.urdf")
 
 
 def test_principal_moments_closed_form():
