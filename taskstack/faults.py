@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tempfile
 import xml.etree.ElementTree as ET
 from collections import deque
@@ -107,20 +108,26 @@ class Faults:
                     inertia.set(key, repr(float(inertia.get(key, "0")) * factor))
         for mesh in root.iter("mesh"):  # the copy lives elsewhere: meshes by absolute path
             filename = mesh.get("filename", "")
-            if filename and not filename.startswith("package://"):
+            if filename:  # package:// too: not every simulator is given the package folders
                 resolved = resolve_mesh(filename, robot.urdf_path, robot.package_dirs)
                 mesh.set("filename", str(resolved))
         scaled = ET.tostring(root, encoding="unicode")
         digest = hashlib.sha256((scaled + json.dumps(self._scales)).encode("utf-8")).hexdigest()[
             :16
         ]
-        folder = Path(tempfile.gettempdir()) / "taskstack-faults"
-        folder.mkdir(parents=True, exist_ok=True)
+        user = os.getuid() if hasattr(os, "getuid") else "user"
+        folder = Path(tempfile.gettempdir()) / f"taskstack-faults-{user}"
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         path = folder / f"{robot.name}-{digest}.urdf"
-        if not path.is_file():
-            partial = path.with_suffix(f".{digest}.tmp")
-            partial.write_text(scaled, encoding="utf-8")
-            partial.replace(path)  # atomic: another process may be reading it
+        try:
+            current = path.read_text(encoding="utf-8") if path.is_file() else None
+        except (OSError, UnicodeDecodeError):
+            current = None
+        if current != scaled:  # absent, or not what it should be: (re)write it atomically
+            handle, partial = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp")
+            with os.fdopen(handle, "w", encoding="utf-8") as stream:
+                stream.write(scaled)
+            os.replace(partial, path)  # readers see the old file or the new one, never half
         return dataclasses.replace(robot, urdf_path=path)
 
     def feedback(self, n: int) -> FaultyFeedback:
@@ -134,7 +141,9 @@ class FaultyFeedback:
 
     def __init__(self, faults: Faults, n: int) -> None:
         self.faults = faults
-        self._rng = np.random.default_rng(faults.seed)
+        noise, drops = np.random.SeedSequence(faults.seed).spawn(2)
+        self._noise = np.random.default_rng(noise)  # separate streams: turning one fault on
+        self._drops = np.random.default_rng(drops)  # does not change the other's draws
         self._states: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=faults.delay + 1)
         self._held: np.ndarray | None = None
         self._n = n
@@ -147,15 +156,15 @@ class FaultyFeedback:
         q_seen, dq_seen = self._states[0]
         faults = self.faults
         if faults.q_noise:
-            q_seen = q_seen + self._rng.normal(0.0, faults.q_noise, self._n)
+            q_seen = q_seen + self._noise.normal(0.0, faults.q_noise, self._n)
         if faults.dq_noise:
-            dq_seen = dq_seen + self._rng.normal(0.0, faults.dq_noise, self._n)
+            dq_seen = dq_seen + self._noise.normal(0.0, faults.dq_noise, self._n)
         return q_seen, dq_seen
 
     def sent(self, tau: np.ndarray) -> np.ndarray:
         """The torque the robot applies this tick: ``tau``, or the last one if the tick drops."""
-        if self._held is not None and self.faults.drop and self._rng.random() < self.faults.drop:
+        if self._held is not None and self.faults.drop and self._drops.random() < self.faults.drop:
             self.dropped += 1
             return self._held
-        self._held = tau
+        self._held = np.array(tau)  # a copy: the caller may reuse its array
         return tau

@@ -60,11 +60,13 @@ class UrdfLink:
         name: the link name.
         has_inertial: whether it has an ``<inertial>`` element (without one its mass is zero).
         mass: its mass, kg (0 without an ``<inertial>``).
+        has_inertia: whether its inertia tensor is not zero.
     """
 
     name: str
     has_inertial: bool
     mass: float = 0.0
+    has_inertia: bool = False
 
 
 @dataclass(frozen=True)
@@ -192,8 +194,8 @@ def parse_urdf(text: str, path: Path, label: str = "") -> UrdfTree:
             problem = "a <link> without a name" if not name else f"two links named {name!r}"
             raise TaskError(f"{where} has {problem}; every link needs a unique name")
         inertial = element.find("inertial")
-        mass = 0.0 if inertial is None else _check_inertial(inertial, name, where)
-        links[name] = UrdfLink(name, inertial is not None, mass)
+        mass, inertia = (0.0, False) if inertial is None else _check_inertial(inertial, name, where)
+        links[name] = UrdfLink(name, inertial is not None, mass, inertia)
     joints: list[UrdfJoint] = []
     names: set[str] = set()
     for element in root.findall("joint"):
@@ -254,20 +256,22 @@ def _check_every_joint_moves_mass(
     links: dict[str, UrdfLink],
     where: str,
 ) -> None:
-    """TaskError naming the joint if a movable joint moves no mass (every link beyond it without
-    mass): its column of the mass matrix would be zero, and no backend could simulate or control
-    it (Pinocchio's A singular, MuJoCo refusing the body, PyBullet inventing 1 kg)."""
+    """TaskError naming the joint if a movable joint moves nothing (every link beyond it without
+    mass and inertia): its column of the mass matrix would be zero, and no backend could simulate
+    or control it (Pinocchio's A singular, MuJoCo refusing the body, PyBullet inventing 1 kg). (A
+    point mass on the joint's axis also gives a zero column; that shows at the first tick.)"""
     for joint in movable:
         beyond, pending = [], [joint.child]
         while pending:
             link = pending.pop()
             beyond.append(link)
             pending.extend(j.child for j in children[link])
-        if not any(links[link].mass > 0.0 for link in beyond):
+        if not any(links[link].mass > 0.0 or links[link].has_inertia for link in beyond):
             raise TaskError(
                 f"{where}: joint {joint.name!r} moves no mass: no link beyond it "
-                f"({', '.join(beyond)}) has an <inertial> with a mass > 0, so its row of the mass "
-                "matrix is zero; give its child link an <inertial>, or make the joint fixed"
+                f"({', '.join(beyond)}) has an <inertial> with a mass or an inertia, so its row of "
+                "the mass matrix is zero; give its child link an <inertial>, or make the joint "
+                "fixed"
             )
 
 
@@ -345,7 +349,7 @@ def _parse_joint(element: ET.Element, links: dict[str, UrdfLink], where: str) ->
 INERTIA_RTOL = 1e-6
 
 
-def _check_inertial(inertial: ET.Element, link: str, where: str) -> float:
+def _check_inertial(inertial: ET.Element, link: str, where: str) -> tuple[float, bool]:
     """A link's ``<inertial>``: a finite mass ≥ 0 and a finite inertia tensor that a body can
     have (positive semi-definite, each principal moment at most the sum of the other two); else
     TaskError naming the link. (Pinocchio accepts what it is given, MuJoCo refuses some of it and
@@ -386,7 +390,7 @@ def _check_inertial(inertial: ET.Element, link: str, where: str) -> float:
             f"{where}: link {link!r} has <inertia {shown}>, whose principal moments "
             f"{a:.6g}, {b:.6g}, {c:.6g} kg·m² {problem}: no body has that inertia"
         )
-    return mass
+    return mass, any(v != 0.0 for v in values.values())
 
 
 def _symmetric_eigenvalues(

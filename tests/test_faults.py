@@ -102,3 +102,17 @@ def test_pose_step_under_faults_on_mujoco(robot):
     dropped = run(drop=0.05, seed=2)
     assert _final_error(dropped) < 1e-6
     assert np.abs(dropped.log.q - nominal.log.q).max() > 1e-6  # the drops did act
+
+
+def test_the_scaled_copy_points_at_existing_meshes_and_heals_a_broken_cache():
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    robot = load("panda")
+    copy = Faults(mass_scale=1.1).simulated(robot)
+    meshes = [m.get("filename") for m in ET.parse(copy.urdf_path).getroot().iter("mesh")]
+    assert meshes and all(Path(f).is_absolute() and Path(f).is_file() for f in meshes)
+    copy.urdf_path.write_text("<robot", encoding="utf-8")  # a broken file where the copy goes
+    again = Faults(mass_scale=1.1).simulated(robot)
+    assert again.urdf_path == copy.urdf_path
+    assert ET.parse(again.urdf_path).getroot().tag == "robot"  # rewritten, not trusted

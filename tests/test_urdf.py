@@ -354,6 +354,9 @@ def test_possible_inertials_are_taken(tmp_path):
         tree = parse_urdf(_one_link(inertial), tmp_path / "r.urdf")
         arm = {link.name: link for link in tree.links}["arm"]
         assert arm.has_inertial and arm.mass == 1.0
+    # No mass but an inertia: the joint still moves something (Pinocchio's A is regular).
+    tree = parse_urdf(_one_link(_inertial(mass="0")), tmp_path / "r.urdf")
+    assert {link.name: link for link in tree.links}["arm"].has_inertia
 
 
 @pytest.mark.parametrize(
