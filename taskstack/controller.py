@@ -251,7 +251,7 @@ class Controller:
             _blame_non_finite(evaluated)
             raise
         tau = result.tau
-        extra = np.zeros(len(tau)) if additive or self.enforce_limits else tau
+        extra = np.zeros(len(tau))  # the additive tasks' torque: the lowest part below
         for h, evaluation in additive:  # without priority: τ += h Jᵀ Λ f*  (spec §8)
             J = evaluation.jacobian
             Lam = np.linalg.pinv(J @ state.solve_mass(J.T), rcond=1e-9, hermitian=True)

@@ -340,9 +340,9 @@ class TransitionPlan:
             levels: the level index of each block of ``moving`` (None: all in one level).
         """
         self._fading = max(1.0, float(fading))
-        if levels is not None:
-            self._level = dict(zip(moving, levels, strict=True))
-        if self._order != list(moving):
+        if self._order != list(moving):  # blocks entered or left transition: place them
+            if levels is not None:
+                self._level = dict(zip(moving, levels, strict=True))
             current = set(moving)
             for role in (self._exact, self._surplus):
                 for name in [name for name in role if name not in current]:
