@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -11,6 +13,7 @@ from taskstack._checks import as_activation, as_positive
 from taskstack.errors import ValueRangeError
 
 __all__ = [
+    "DirectionCoupling",
     "Ramp",
     "SingularFilter",
     "cosine_step",
@@ -50,6 +53,23 @@ def distance_activation(distance: float, safety: float, buffer: float) -> float:
     return 0.5 * (1.0 + math.cos(math.pi * (distance - safety) / buffer))
 
 
+#: Width of the σ gap below which two fading directions of a filtered level start being coupled,
+#: as a fraction of the filter's band ``sigma_high − sigma_low`` (see SingularFilter.coupling).
+COUPLING_WIDTH = 0.1
+
+
+class DirectionCoupling(NamedTuple):
+    """How a level's fading directions are switched on together (SingularFilter.coupling).
+
+    Attributes:
+        patterns: (P, c) bool, row p the directions on in pattern p (all-on last).
+        weights: (P,), ≥ 0, summing to 1; the marginal of direction i is its h_i.
+    """
+
+    patterns: np.ndarray
+    weights: np.ndarray
+
+
 @dataclass(frozen=True)
 class SingularFilter:
     """Fade a level's near-singular directions (spec §6) instead of inverting a small σ.
@@ -81,6 +101,64 @@ class SingularFilter:
         """h(σ) for an array of σ, elementwise."""
         s = np.clip((np.asarray(sigma) - self.sigma_low) / (self.sigma_high - self.sigma_low), 0, 1)
         return 0.5 - 0.5 * np.cos(np.pi * s)
+
+    def coupling(self, sigma: np.ndarray, independent: int | None = None) -> DirectionCoupling:
+        """The joint on/off law of c fading directions, σ (c,) ascending, each on with
+        probability h(σ_i) (the marginals are exact, so within the level the filter is the
+        spectral filter whatever the coupling).
+
+        Far apart in σ, directions are independent sub-tasks (exact IDVA, spec §3). Two directions
+        whose σ nearly coincide have ill-defined eigenvectors, and the levels below them would
+        depend on the basis ``eigh`` picks; so neighbours in σ are *bonded* with probability
+        ``γ = 1 − cosine_step(gap / (COUPLING_WIDTH · (sigma_high − sigma_low)))``, and a run of
+        bonded directions is switched by one shared uniform U (direction i on iff U < h_i, the
+        ordered coupling). Then the patterns that separate two directions weigh
+        |h_i − h_j| + O((gap / width)²) ∝ gap, so the torque below the level stays continuous,
+        with a slope bounded independently of the gap, when σ cross or nearly cross (an avoided
+        crossing).
+
+        ``independent``: directions beyond the first ``independent`` are bonded to each other
+        for certain (a work bound: fewer patterns); None bonds only by the gaps.
+        """
+        sigma = np.asarray(sigma, dtype=float)
+        h = self.activation(sigma)
+        c = len(sigma)
+        width = COUPLING_WIDTH * (self.sigma_high - self.sigma_low)
+        bond = np.array([1.0 - cosine_step(float(g) / width) for g in np.diff(sigma)])
+        if independent is not None:
+            bond[max(independent, 0) :] = 1.0  # bond b joins directions b and b + 1
+        law: dict[tuple[bool, ...], float] = {}
+        for state in itertools.product((False, True), repeat=c - 1 if c else 0):
+            weight = math.prod(g if on else 1.0 - g for g, on in zip(bond, state, strict=True))
+            if weight == 0.0:
+                continue
+            cuts = [0, *(b + 1 for b, on in enumerate(state) if not on), c]
+            runs = [_ordered(h[a:z], a, c) for a, z in itertools.pairwise(cuts)]
+            for combination in itertools.product(*runs):
+                pattern = tuple(np.any([p for p, _ in combination], axis=0)) if c else ()
+                w = weight * math.prod(w for _, w in combination)
+                if w > 0.0:
+                    law[pattern] = law.get(pattern, 0.0) + w
+        everything = (True,) * c
+        law.setdefault(everything, 0.0)
+        patterns = sorted(law, key=lambda p: (p == everything, p))  # all-on last
+        return DirectionCoupling(
+            np.array(patterns, dtype=bool).reshape(len(patterns), c),
+            np.array([law[p] for p in patterns]),
+        )
+
+
+def _ordered(h: np.ndarray, start: int, c: int) -> list[tuple[np.ndarray, float]]:
+    """The ordered coupling of one run of directions (``start`` … ``start + len(h) − 1`` of c):
+    one uniform U, direction i on iff U < h_i; the (pattern (c,), weight) of each atom."""
+    order = np.argsort(-h, kind="stable")
+    levels = np.concatenate(([1.0], h[order], [0.0]))
+    atoms = []
+    for k in range(len(h) + 1):
+        pattern = np.zeros(c, dtype=bool)
+        pattern[start + order[:k]] = True
+        atoms.append((pattern, float(levels[k] - levels[k + 1])))
+    return atoms
 
 
 class Ramp:

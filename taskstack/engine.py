@@ -123,9 +123,6 @@ DEFAULT_RANK_RTOL = 1e-9
 DEFAULT_MAX_SUBSETS = 64
 #: Default duration of the blend that demotes an exact block to the ordered coupling, s.
 DEFAULT_DEMOTION_TIME = 0.05
-#: Fading directions whose σ differ by less than this times the filter's sigma_high are one sub-task
-#: (their eigenspace does not depend on the basis eigh picks inside it).
-SIGMA_GROUPING_RTOL = 1e-6
 #: Fading directions of a filtered level combined exactly in each branch (the rest: the ordered
 #: coupling). With at most one more fading at once — every level of a robot arm with ≤ 5 fading
 #: directions — the coupling never changes while a direction fades, so the torque is continuous.
@@ -1113,30 +1110,13 @@ class _Solver:
         several = fading.sum(axis=1) > 1
         for b in np.flatnonzero(several):
             b = int(b)
-            sigma, h = sigmas[b], h_all[b]
-            groups: list[list[int]] = []
-            for i in np.flatnonzero((h > 0.0) & (h < 1.0)):
-                if groups and sigma[i] - sigma[groups[-1][-1]] <= (
-                    SIGMA_GROUPING_RTOL * singular.sigma_high
-                ):
-                    groups[-1].append(int(i))
-                else:
-                    groups.append([int(i)])
-            h_groups = np.array([float(np.mean(h[g])) for g in groups])
-            independent = min(len(groups), room)
-            patterns = _subset_masks(independent)
-            weights = _subset_weights(h_groups[:independent])
-            if independent < len(groups):  # surplus directions: the ordered coupling
-                if len(groups) - independent > 1:  # one alone is coupled with nothing: exact
-                    self.approximated += len(groups) - independent
-                tail, tail_w = _ordered_atoms(h_groups[independent:])
-                patterns = np.hstack(
-                    [np.repeat(patterns, len(tail), axis=0), np.tile(tail, (len(patterns), 1))]
-                )
-                weights = np.outer(weights, tail_w).ravel()
+            h = h_all[b]
+            index_fading = np.flatnonzero((h > 0.0) & (h < 1.0))  # ascending σ
+            patterns, weights = singular.coupling(sigmas[b][index_fading], room)
+            if len(index_fading) - room > 1:  # one alone is coupled with nothing: exact
+                self.approximated += len(index_fading) - room
             on = np.repeat((h == 1.0)[None, :], len(patterns), axis=0)
-            for g, group in enumerate(groups):
-                on[:, group] = patterns[:, g : g + 1]
+            on[:, index_fading] = patterns
             if b == batch.all_on:  # the all-on pattern is last
                 all_on_child = count + sum(len(x) for x in members) + len(patterns) - 1
             members.append(np.full(len(patterns), b))

@@ -68,8 +68,9 @@ def _hierarchy(
 
     A level with a SingularFilter inverts ``M A⁻¹ Mᵀ = U Σ Uᵀ`` direction by direction, each
     direction a sub-task of activation h(σ_i) (spec §6): directions at h = 1 are kept, at h = 0
-    dropped, and the levels below are the expectation over the fading ones (the closed form of
-    spec §3, applied to the directions). Returns τ and, per level, (dim, rank, ((σ, h), ...)) along
+    dropped, and the levels below are the expectation over the fading ones under the filter's
+    :meth:`~taskstack.activation.SingularFilter.coupling` (independent sub-tasks as in spec §3,
+    bonded where their σ nearly coincide). Returns τ and, per level, (dim, rank, ((σ, h), ...)) along
     the branch with every fading direction on.
     """
     n, A_inv = mass.n, mass.inverse
@@ -93,17 +94,10 @@ def _hierarchy(
         kept = sigma > rank_rtol * scale
         sigma, U = sigma[kept], U[:, kept]
         h = np.ones(len(sigma)) if filters[k] is None else filters[k].activation(sigma)
-        # Fading directions with equal σ (to round-off) are one sub-task: the projector onto their
-        # eigenspace does not depend on the basis eigh picks inside it.
-        groups: list[list[int]] = []
-        for i in np.flatnonzero((h > 0.0) & (h < 1.0)):
-            if groups and sigma[i] - sigma[groups[-1][-1]] <= 1e-6 * filters[k].sigma_high:
-                groups[-1].append(int(i))
-            else:
-                groups.append([int(i)])
-        if len(groups) > max_fading:
+        fading = np.flatnonzero((h > 0.0) & (h < 1.0))  # ascending σ
+        if len(fading) > max_fading:
             raise TooManyTransitionsError(
-                f"level {k}: {len(groups)} near-singular directions fade at once, more than "
+                f"level {k}: {len(fading)} near-singular directions fade at once, more than "
                 f"max_transitioning = {max_fading}; raise it or widen the filter's band"
             )
         if record:
@@ -112,19 +106,19 @@ def _hierarchy(
             )
             diagnostics.append((J.shape[0], int(np.count_nonzero(h > 0.0)), directions))
         total = np.zeros(n)
-        for mask in itertools.product((False, True), repeat=len(groups)):
-            weight = 1.0
+        # The fading directions' joint law (independent unless their σ nearly coincide).
+        patterns, weights = (
+            filters[k].coupling(sigma[fading]) if len(fading) else (np.zeros((1, 0), bool), [1.0])
+        )
+        for mask, weight in zip(patterns, weights, strict=True):
             on = h == 1.0
-            for group, group_on in zip(groups, mask, strict=True):
-                h_group = float(np.mean(h[group]))
-                weight *= h_group if group_on else 1.0 - h_group
-                on[group] = group_on
+            on[fading] = mask
             Lam = (U[:, on] / sigma[on]) @ U[:, on].T
             below = descend(
                 k + 1,
                 tau + M.T @ (Lam @ demand),
                 N - A_inv_Mt @ Lam @ M,
-                record and all(mask),
+                record and bool(np.all(mask)),
             )
             total = total + weight * below
         return total

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -100,3 +101,52 @@ def test_singular_filter_activation():
     np.testing.assert_allclose(
         sf.activation(np.array([0.0, 0.01, 0.015, 0.02, 1.0])), [0, 0, 0.5, 1, 1]
     )
+
+
+def test_direction_coupling_marginals_and_independence():
+    """The coupling keeps each direction's marginal h(σ_i); far apart in σ it is the independent
+    product of spec §3; at one σ the directions switch together; in between it is continuous."""
+    band = SingularFilter(sigma_high=2.0, sigma_low=1.0)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        sigma = np.sort(rng.uniform(1.0, 2.0, size=rng.integers(1, 5)))
+        law = band.coupling(sigma)
+        assert law.weights.sum() == pytest.approx(1.0) and np.all(law.weights >= 0.0)
+        np.testing.assert_allclose(law.weights @ law.patterns, band.activation(sigma), atol=1e-12)
+        assert law.patterns[-1].all()
+    sigma = np.array([1.1, 1.4, 1.8])  # gaps ≥ 0.1 · band: independent
+    law = band.coupling(sigma)
+    h = band.activation(sigma)
+    expected = {
+        tuple(p): math.prod(hi if on else 1 - hi for hi, on in zip(h, p, strict=True))
+        for p in itertools.product((False, True), repeat=3)
+    }
+    assert {tuple(p): w for p, w in zip(law.patterns, law.weights, strict=True)} == pytest.approx(
+        expected
+    )
+    together = band.coupling(np.array([1.3, 1.3]))
+    assert together.patterns.tolist() == [[False, False], [True, True]]
+    # Patterns that separate two close directions weigh |h_i − h_j| + O((gap / width)²), width
+    # = 0.1 · band: proportional to the gap.
+    for gap in (1e-3, 1e-6):
+        sigma = np.array([1.5, 1.5 + gap])
+        h = band.activation(sigma)
+        split = band.coupling(sigma).weights[1:-1].sum()  # patterns (off, on) and (on, off)
+        assert split <= abs(h[1] - h[0]) + 2.5 * (gap / 0.1) ** 2 + 1e-15
+    # Continuous in σ across the bond's width.
+    sweep = [band.coupling(np.array([1.4, 1.4 + g])) for g in np.linspace(0.0, 0.12, 241)]
+    every = list(itertools.product((False, True), repeat=2))
+    laws = [dict(zip(map(tuple, c.patterns), c.weights, strict=True)) for c in sweep]
+    weights = np.array([[law.get(p, 0.0) for p in every] for law in laws])
+    assert np.abs(np.diff(weights, axis=0)).max() < 0.02
+
+
+def test_direction_coupling_work_bound():
+    """``independent`` bonds every direction beyond the first ones: the rest share one U."""
+    band = SingularFilter(sigma_high=2.0, sigma_low=1.0)
+    law = band.coupling(np.array([1.1, 1.3, 1.5, 1.7, 1.9]), independent=2)
+    assert len(law.patterns) == 4 * 4  # 2 independent × (3 + 1 ordered atoms)
+    h = band.activation(np.array([1.1, 1.3, 1.5, 1.7, 1.9]))
+    np.testing.assert_allclose(law.weights @ law.patterns, h, atol=1e-12)
+    assert len(band.coupling(np.array([1.1, 1.3, 1.5]), independent=0).patterns) == 4
+    assert band.coupling(np.array([])).patterns.shape == (1, 0)

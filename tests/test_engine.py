@@ -1368,3 +1368,45 @@ def test_fading_directions_count_against_max_transitioning():
         solve(np.eye(n), [level], max_transitioning=2)
     with pytest.raises(ValueRangeError, match="must be a number"):
         SingularFilter("a", 0.01)  # type: ignore[arg-type]
+
+
+def _avoided_crossing_torques(solver: Callable, gap: float) -> np.ndarray:
+    """τ along s ∈ [−0.02, 0.02] (step 2e-4) for a filtered level whose two fading directions go
+    through an avoided crossing: ``J A⁻¹ Jᵀ = [[1.5 + s, gap], [gap, 1.5 − s]]`` (σ = 1.5 ±
+    √(s² + gap²), band 1 → 2), two generic levels below."""
+    rng = np.random.default_rng(1)
+    n = 6
+    A = random_spd(rng, n)
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    below = [[Block(rng.normal(size=(2, n)), rng.normal(size=2))] for _ in range(2)]
+    root = np.linalg.cholesky(A)  # A = L Lᵀ, so J = S [I 0] Qᵀ Lᵀ has J A⁻¹ Jᵀ = S²
+    band = SingularFilter(sigma_high=2.0, sigma_low=1.0)
+    taus = []
+    for s in np.arange(-0.02, 0.02 + 1e-4, 2e-4):
+        sigma, U = np.linalg.eigh(np.array([[1.5 + s, gap], [gap, 1.5 - s]]))
+        J = (U * np.sqrt(sigma)) @ U.T @ np.eye(n)[:2] @ Q.T @ root.T
+        level = FilteredLevel([Block(J, np.array([1.0, 0.5]))], band)
+        taus.append(solver(A, [level, *below]).tau)
+    return np.array(taus)
+
+
+@pytest.mark.parametrize("gap", [1e-2, 1e-4, 1e-6, 1e-9, 0.0])
+def test_fading_directions_through_an_avoided_crossing_keep_the_torque_continuous(gap):
+    """Two fading σ that cross or nearly cross: eigh's eigenvectors turn by 90° over a change of
+    s of about the gap, which an independent pair of sub-tasks passes on to the levels below as a
+    spike (steeper the narrower the crossing, a jump in the limit). The filter's coupling bonds
+    them there: the largest step of τ over the path does not depend on the gap."""
+    taus = _avoided_crossing_torques(solve, gap)
+    wide = _avoided_crossing_torques(engine_reference.solve, 0.05)  # eigenvectors turn slowly
+    steepest = np.abs(np.diff(wide, axis=0)).max()
+    assert np.abs(np.diff(taus, axis=0)).max() < 2.0 * steepest
+    assert np.abs(taus).max() < 2.0 * np.abs(wide).max()
+
+
+def test_independent_directions_spike_through_an_avoided_crossing(monkeypatch):
+    """The check above can fail: with the bonds switched off (independent sub-tasks at any gap)
+    the same crossing makes τ jump."""
+    monkeypatch.setattr("taskstack.activation.COUPLING_WIDTH", 1e-15)
+    wide = _avoided_crossing_torques(solve, 0.05)
+    narrow = _avoided_crossing_torques(solve, 1e-6)
+    assert np.abs(np.diff(narrow, axis=0)).max() > 50 * np.abs(np.diff(wide, axis=0)).max()
