@@ -23,6 +23,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from taskstack import engine_reference
+from taskstack.activation import SingularFilter
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
 from taskstack.engine import (
     DEFAULT_MAX_SUBSETS,
@@ -41,8 +42,9 @@ from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
 from taskstack.saturation import TorqueLimits
-from taskstack.stack import Stack
-from taskstack.tasks.base import TaskEvaluation
+from taskstack.singularity import AUTO_FILTER, row_scale
+from taskstack.stack import Level, Stack
+from taskstack.tasks.base import TaskBase, TaskEvaluation
 
 __all__ = ["Controller", "TaskRecord", "TorqueRecord"]
 
@@ -159,6 +161,32 @@ class Controller:
         self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
         if engine == "fast":
             self._solve_options.update(max_subsets=max_subsets, check=False)
+        # Row scales of the tasks in automatically filtered levels, by id (the task kept alive).
+        self._row_scales: dict[int, tuple[TaskBase, np.ndarray]] = {}
+        for level in self.stack.levels:
+            self._scales_of(level)
+
+    def singular_filter(self, level: Level | str) -> SingularFilter | None:
+        """The filter this controller applies to ``level`` (object or name) now: its own
+        SingularFilter; :data:`~taskstack.singularity.AUTO_FILTER` (σ in units of each task's
+        typical smallest σ) when it is ``"auto"`` and a task of it handles singularities; None."""
+        level = self.stack.level(level)
+        if _automatic(level):
+            return AUTO_FILTER
+        return level.singular if isinstance(level.singular, SingularFilter) else None
+
+    def _scales_of(self, level: Level) -> dict[int, np.ndarray] | None:
+        """The row scale of each task of an automatically filtered level (sampled once per task,
+        at set-up or, for a task inserted later, at its first tick); None if the level is not."""
+        if not _automatic(level):
+            return None
+        scales = {}
+        for task in level.tasks:
+            key = id(task)
+            if key not in self._row_scales:
+                self._row_scales[key] = (task, row_scale(self.dynamics, task).scale)
+            scales[key] = self._row_scales[key][1]
+        return scales
 
     @property
     def transition_plan(self) -> TransitionPlan:
@@ -199,7 +227,10 @@ class Controller:
         dropped = 0  # blocks at h = 0: left out here, counted in the engine's diagnostics
         for k, (level, row) in enumerate(zip(self.stack.levels, active, strict=True)):
             blocks: list[Block] = []
+            weights: list[np.ndarray] = []
             level_name = str(level.name)
+            scales = self._scales_of(level)
+            singular = AUTO_FILTER if scales is not None else level.singular
             for item in row:
                 if item.ramp == 0.0:  # not yet in, or gone: not evaluated (a hold target waits)
                     evaluated.append((item.task.name, level_name, 0.0, None))
@@ -216,12 +247,15 @@ class Controller:
                     if h < 1.0:
                         moving.append(name)
                         moving_levels.append(k)
+                    if scales is not None:  # σ in units of the task's typical smallest σ
+                        weights.append(scales[id(item.task)])
                     blocks.append(
                         Block.trusted(evaluation.jacobian, evaluation.compensated_command, h, name)
                     )
-            levels.append(
-                blocks if level.singular is None else FilteredLevel(blocks, level.singular)
-            )
+            if isinstance(singular, SingularFilter):
+                levels.append(FilteredLevel(blocks, singular, weights if scales else None))
+            else:
+                levels.append(blocks)
         if not self._warned_empty and not additive and not any(levels):
             self._warned_empty = True
             warnings.warn(
@@ -313,6 +347,13 @@ class Controller:
         self._plan.reset()
         self._fading = 1.0
         self._last_time = -math.inf
+
+
+def _automatic(level: Level) -> bool:
+    """Whether ``level`` gets the automatic filter: left at "auto", a task of it asking."""
+    return isinstance(level.singular, str) and any(
+        task.handles_singularities for task in level.tasks
+    )
 
 
 def _blame_non_finite(evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None]]) -> None:

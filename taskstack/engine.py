@@ -88,7 +88,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -180,13 +180,43 @@ class Block:
 
 
 class FilteredLevel(Sequence):
-    """A level (a sequence of Block) whose near-singular directions a SingularFilter fades."""
+    """A level (a sequence of Block) whose near-singular directions a SingularFilter fades.
 
-    def __init__(self, blocks: Sequence[Block], singular: SingularFilter) -> None:
+    ``weights``: one row weight (m_i,) > 0 per block, or None for ones: the filter decomposes
+    ``W M A⁻¹ Mᵀ W`` (W = diag of the weights), so that σ is in the weighted rows' units (the
+    automatic filter's, :mod:`taskstack.singularity`). A weight changes neither a feasible
+    level's torque nor the diagnostics (residuals are in the rows' own units).
+    """
+
+    def __init__(
+        self,
+        blocks: Sequence[Block],
+        singular: SingularFilter,
+        weights: Sequence[np.ndarray] | None = None,
+    ) -> None:
         if not isinstance(singular, SingularFilter):
             raise ShapeError(f"FilteredLevel needs a SingularFilter, got {singular!r}")
         self.blocks = list(blocks)
         self.singular = singular
+        self.weights: list[np.ndarray] | None = None
+        if weights is not None:
+            if len(weights) != len(self.blocks):
+                raise ShapeError(
+                    f"FilteredLevel needs one row weight per block ({len(self.blocks)}), "
+                    f"got {len(weights)}"
+                )
+            self.weights = []
+            for block, weight in zip(self.blocks, weights, strict=True):
+                w = as_array(f"row weight of block {block.name!r}", weight, (block.dim,))
+                if not np.all(w > 0.0):
+                    raise ValueRangeError(f"row weights must be > 0, got {w}")
+                self.weights.append(w)
+
+    def row_weights(self, indices: Sequence[int]) -> np.ndarray | None:
+        """The weights of the blocks ``indices``' rows, concatenated; None if unweighted."""
+        if self.weights is None or not indices:
+            return None
+        return np.concatenate([self.weights[i] for i in indices])
 
     def __getitem__(self, index: int) -> Block:  # type: ignore[override]
         return self.blocks[index]
@@ -470,10 +500,7 @@ def hierarchy(
 def all_on(levels: Sequence[Sequence[Block]]) -> list[Sequence[Block]]:
     """``levels`` with every block of h > 0 at h = 1 and those at h = 0 left out (filters kept):
     the input of the ordinary hierarchy τ*(S), for either engine."""
-    return [
-        _same_kind(level, [_fully_on(b) for b in level if b.activation > 0.0])
-        for level in _check_levels(levels)
-    ]
+    return [_same_kind(level, _fully_on) for level in _check_levels(levels)]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -491,6 +518,7 @@ class _Rows:
     singular: SingularFilter | None
     # Transitioning blocks in stack order: rows, h, role ("exact", "demoting" or "chained").
     moving: list[tuple[slice, float, str]]
+    weights: np.ndarray | None = None  # a FilteredLevel's row weights (m,)
 
     def count(self, *roles: str) -> int:
         """Transitioning blocks of this level with one of ``roles``."""
@@ -709,12 +737,16 @@ class _Solver:
             here = slice(offset, offset + m)
             offset += m
             self.offsets.append(offset)
+            level = self.levels[k]
             rows = _Rows(
                 J_all[here],
                 f_all[here],
                 norms2_all[here],
-                getattr(self.levels[k], "singular", None),
+                getattr(level, "singular", None),
                 [],
+                level.row_weights([i for i, _ in active])
+                if isinstance(level, FilteredLevel)
+                else None,
             )
             start = 0
             for i, block in active:
@@ -1021,13 +1053,18 @@ class _Solver:
             J, m, size = rows.J, rows.J.shape[0], batch.size
             M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
             d = rows.f - batch.u @ J.T  # (B, m)
+            norms2 = rows.norms2
+            if rows.weights is not None:  # the filter's metric
+                M = M * rows.weights[:, None]
+                d = d * rows.weights
+                norms2 = norms2 * rows.weights**2
             if mask is not None:
                 M = M * mask[:, :, None]
                 d = d * mask
-                scale = mask @ rows.norms2
+                scale = mask @ norms2
                 m_on = mask.sum(axis=1).astype(int)
             else:
-                scale = np.full(size, rows.norms2.sum())
+                scale = np.full(size, norms2.sum())
                 m_on = np.full(size, m)
             threshold = self.rank_rtol * scale
             return self._filtered(rows.singular, batch, M, d, threshold, m_on, exact_later)
@@ -1257,9 +1294,15 @@ def check_options(method: object, rank_rtol: object, max_subsets: object) -> Non
     _check_budget(max_subsets)
 
 
-def _same_kind(level: object, blocks: list[Block]) -> Sequence[Block]:
-    """``blocks`` as a FilteredLevel when ``level`` was one."""
-    return FilteredLevel(blocks, level.singular) if isinstance(level, FilteredLevel) else blocks
+def _same_kind(level: Sequence[Block], change: Callable[[Block], Block]) -> Sequence[Block]:
+    """``change`` applied to every block of ``level`` with h > 0, the others left out; a
+    FilteredLevel stays one (its filter and the kept blocks' weights)."""
+    kept = [i for i, b in enumerate(level) if b.activation > 0.0]
+    blocks = [change(level[i]) for i in kept]
+    if isinstance(level, FilteredLevel):
+        weights = None if level.weights is None else [level.weights[i] for i in kept]
+        return FilteredLevel(blocks, level.singular, weights)
+    return blocks
 
 
 def _fully_on(block: Block) -> Block:

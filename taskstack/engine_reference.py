@@ -58,13 +58,13 @@ DEFAULT_MAX_TRANSITIONING = 12
 
 def _hierarchy(
     mass: MassMatrix,
-    levels: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]],
+    levels: Sequence[Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]],
     filters: Sequence[SingularFilter | None],
     rank_rtol: float,
     paper_literal: bool,
     max_fading: int = DEFAULT_MAX_TRANSITIONING,
 ) -> tuple[np.ndarray, list[tuple[int, int, tuple[tuple[float, float], ...]]]]:
-    """τ*(S) by (12′): ``levels`` holds (J, f̂) pairs already filtered to S.
+    """τ*(S) by (12′): ``levels`` holds (J, f̂, row weight) of the blocks of S.
 
     A level with a SingularFilter inverts ``M A⁻¹ Mᵀ = U Σ Uᵀ`` direction by direction, each
     direction a sub-task of activation h(σ_i) (spec §6): directions at h = 1 are kept, at h = 0
@@ -84,8 +84,11 @@ def _hierarchy(
             if record:
                 diagnostics.append((0, 0, ()))
             return descend(k + 1, tau, N, record)
-        J = np.vstack([jacobian for jacobian, _ in level])
-        f = np.concatenate([command for _, command in level])
+        J = np.vstack([jacobian for jacobian, _, _ in level])
+        f = np.concatenate([command for _, command, _ in level])
+        if filters[k] is not None:  # the filter's metric: rows weighted (FilteredLevel.weights)
+            w = np.concatenate([weight for _, _, weight in level])
+            J, f = w[:, None] * J, w * f
         M = J @ N
         A_inv_Mt = A_inv @ M.T
         scale = float(np.einsum("ij,ji->", J, A_inv @ J.T))  # tr(J A⁻¹ Jᵀ) > 0 unless J = 0
@@ -185,11 +188,18 @@ def solve(
     dropped = 0 if paper_literal else sum(b.activation == 0.0 for level in levels for b in level)
     m = len(moving)
 
+    def row_weight(k: int, i: int) -> np.ndarray:
+        level = levels[k]
+        if isinstance(level, FilteredLevel) and level.weights is not None:
+            return level.weights[i]
+        return np.ones(level[i].dim)
+
     def subset_levels(on: set[tuple[int, int]], commands: dict | None = None) -> list[list]:
-        """(J, f̂) per level for F ∪ ``on``; ``commands`` overrides f̂ by key (the recursion)."""
+        """(J, f̂, row weight) per level for F ∪ ``on``; ``commands`` overrides f̂ by key (the
+        recursion)."""
         return [
             [
-                (b.jacobian, (commands or {}).get((k, i), b.command))
+                (b.jacobian, (commands or {}).get((k, i), b.command), row_weight(k, i))
                 for i, b in enumerate(level)
                 if b.activation == 1.0 or (k, i) in on
             ]

@@ -110,7 +110,7 @@ def run(
                     for level, diagnostics in zip(
                         controller.stack.levels, engine.levels, strict=True
                     )
-                    if level.singular is not None
+                    if controller.singular_filter(level) is not None
                 ],
                 [names.index(joint) for joint in record.over_limit],
             )

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from taskstack.activation import Ramp, SingularFilter
 from taskstack.dynamics import ModelInfo
@@ -52,8 +52,13 @@ class ActiveTask(NamedTuple):
 class Level:
     """Tasks of equal priority. ``name`` identifies the level in a stack (default ``level<k>``).
 
-    ``singular``: a SingularFilter fading the level's near-singular directions (spec §6) instead of
-    inverting them; thresholds in the level's units (1/kg for positions), robot specific.
+    ``singular``: how the level's near-singular directions are handled (spec §6).
+        ``"auto"`` (default): faded when a task of the level asks for it (every frame task unless
+        built with ``singular=False``), thresholds derived from the robot
+        (:mod:`taskstack.singularity`); otherwise inverted as they come.
+        A SingularFilter: faded with these thresholds, in the level's own units (1/kg for
+        positions, 1/(kg·m²) for orientations), robot specific.
+        None: never faded (a direction is dropped only when it has lost its rank).
     """
 
     def __init__(
@@ -61,10 +66,13 @@ class Level:
         tasks: Iterable[TaskBase] = (),
         *,
         name: str | None = None,
-        singular: SingularFilter | None = None,
+        singular: SingularFilter | Literal["auto"] | None = "auto",
     ) -> None:
-        if singular is not None and not isinstance(singular, SingularFilter):
-            raise StackError(f"singular must be a SingularFilter or None, got {singular!r}")
+        auto = isinstance(singular, str) and singular == "auto"
+        if not (auto or singular is None or isinstance(singular, SingularFilter)):
+            raise StackError(
+                f"singular must be 'auto', a SingularFilter or None, got {singular!r}"
+            )
         self.singular = singular
         if isinstance(tasks, TaskBase):
             tasks = [tasks]

@@ -127,7 +127,7 @@ CASES: list[tuple[str, Callable[[], object], type[TaskstackError], str]] = [
     ("Level of a non-task", lambda: Level([3]), StackError, "holds Task objects, got 3"),
     ("Level name empty", lambda: Level([JointPosture()], name=""), StackError, "non-empty string"),
     ("Level filter wrong", lambda: Level([JointPosture()], singular=3), StackError,
-     "SingularFilter or None"),
+     "'auto', a SingularFilter or None"),
     ("insert a non-task", lambda: _stack().insert(3, "level0"), StackError, "only Task objects"),
     ("insert a duplicate name", lambda: _stack().insert(JointPosture(), "level0"), StackError,
      "already in the stack; pass name="),

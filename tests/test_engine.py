@@ -1410,3 +1410,36 @@ def test_independent_directions_spike_through_an_avoided_crossing(monkeypatch):
     wide = _avoided_crossing_torques(solve, 0.05)
     narrow = _avoided_crossing_torques(solve, 1e-6)
     assert np.abs(np.diff(narrow, axis=0)).max() > 50 * np.abs(np.diff(wide, axis=0)).max()
+
+
+def test_row_weights_set_the_filters_metric_only():
+    """FilteredLevel weights: a feasible level's τ and every residual unchanged; σ in the
+    weighted rows' units (W M A⁻¹ Mᵀ W); fading directions the same on both engines."""
+    rng = np.random.default_rng(4)
+    n = 6
+    A = random_spd(rng, n)
+    J, f = rng.normal(size=(3, n)), rng.normal(size=3)
+    posture = [Block(np.eye(n), rng.normal(size=n))]
+    wide = SingularFilter(sigma_high=1e-6, sigma_low=1e-7)  # nothing fades
+    w = np.array([0.5, 2.0, 3.0])
+    plain = solve(A, [FilteredLevel([Block(J, f)], wide), posture])
+    weighted = solve(A, [FilteredLevel([Block(J, f)], wide, [w]), posture])
+    np.testing.assert_allclose(weighted.tau, plain.tau, atol=1e-10)
+    assert weighted.levels[0].residual == pytest.approx(plain.levels[0].residual, abs=1e-9)
+    sigma = np.linalg.eigvalsh((w[:, None] * J) @ np.linalg.solve(A, (w[:, None] * J).T))
+    np.testing.assert_allclose([s for s, _ in weighted.levels[0].directions], sigma, rtol=1e-9)
+    # a band over the weighted σ: directions fade, both engines agree
+    band = SingularFilter(sigma_high=float(sigma[1]) * 1.2, sigma_low=float(sigma[0]) * 0.8)
+    levels = [FilteredLevel([Block(J, f, 0.7)], band, [w]), posture]
+    fast_tau = fast_engine.solve(A, levels).tau
+    np.testing.assert_allclose(engine_reference.solve(A, levels).tau, fast_tau, atol=1e-9)
+    assert 0.0 < weighted_h(solve(A, levels)) < 1.0
+    with pytest.raises(ShapeError, match="one row weight per block"):
+        FilteredLevel([Block(J, f)], band, [w, w])
+    with pytest.raises(ValueRangeError, match="row weights must be > 0"):
+        FilteredLevel([Block(J, f)], band, [np.array([1.0, 0.0, 1.0])])
+
+
+def weighted_h(result: EngineResult) -> float:
+    """The smallest h of the first level's directions."""
+    return min(h for _, h in result.levels[0].directions)

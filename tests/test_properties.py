@@ -5,6 +5,8 @@ limits keep every limit and change nothing that fits."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -112,3 +114,65 @@ def test_limits_are_kept_and_what_fits_is_unchanged(count, n, seed, spread):
         np.testing.assert_array_equal(out.tau, total)
     else:
         np.testing.assert_allclose(out.tau, np.array(out.scale) @ parts, atol=1e-9)
+
+
+# -- random states of the shipped robots, default stacks ------------------------------------------
+
+#: The stated bound (docs/safety.md, tests/test_singularity.py): max |τ_i| / effort_i, README stack;
+#: with the first joint locked above the pose (the ramped_lock stack at full lock). Measured maxima
+#: over 600 states: 5.0, 27.8, 11.0 and 25.3, 418, 22.7: at |q̇| near the velocity limits the PD
+#: law's damping alone asks for decelerations of thousands of m/s² (gains 400 / 40).
+TORQUE_BOUND = {"arm6": 8.0, "ur5": 40.0, "panda": 15.0}
+TORQUE_BOUND_LOCKED = {"arm6": 40.0, "ur5": 600.0, "panda": 35.0}
+
+
+@functools.cache
+def _default_controller(robot_name: str, lock: bool):
+    """The README stack (pose + posture), or the ramped_lock scenario's with its lock fully on."""
+    from taskstack import Controller, JointPosture, Level, Pose, Stack
+    from taskstack.robots import load
+
+    robot = load(robot_name)
+    pose = Pose(robot.tool_frame)
+    stack = Stack([Level([pose], name="main"), Level([JointPosture()], name="posture")])
+    controller = Controller(robot, stack)
+    if lock:  # holds the first joint where it is, at full activation
+        first = controller.model.joint_names[0]
+        stack.add_level(Level([JointPosture(joints=[first], name="lock")]), above="main")
+    return controller, pose
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    robot_name=st.sampled_from(sorted(TORQUE_BOUND)),
+    lock=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+    speed=st.floats(0.0, 1.0),
+    reach=st.floats(0.0, 1.0),
+)
+def test_default_stacks_keep_the_stated_torque_bound(robot_name, lock, seed, speed, reach):
+    """Anywhere in the joint range, |q̇| up to the velocity limits, targets up to 0.1 m and 0.3 rad
+    away (out of reach where the arm is stretched): τ finite and within the stated bound."""
+    controller, pose = _default_controller(robot_name, lock)
+    model = controller.model
+    rng = np.random.default_rng(seed)
+    lower = np.where(np.isfinite(model.position_lower), model.position_lower, -np.pi)
+    upper = np.where(np.isfinite(model.position_upper), model.position_upper, np.pi)
+    q = rng.uniform(lower, upper)
+    dq = speed * rng.uniform(-1.0, 1.0, model.nv) * model.velocity_limit
+    frame = controller.frame(pose.frame, q)
+    offset, axis = rng.normal(size=3), rng.normal(size=3)
+    angle = 0.3 * reach
+    c, s = np.cos(angle), np.sin(angle)
+    k = axis / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    turn = np.eye(3) + s * K + (1 - c) * K @ K
+    pose.set_target(
+        position=np.array(frame.position_in_world) + 0.1 * reach * offset / np.linalg.norm(offset),
+        rotation=turn @ np.array(frame.rotation_in_world),
+    )
+    controller.reset()
+    tau = controller.compute(q, dq, 0.0).tau
+    assert np.all(np.isfinite(tau))
+    bound = (TORQUE_BOUND_LOCKED if lock else TORQUE_BOUND)[robot_name]
+    assert np.max(np.abs(tau) / model.effort_limit) <= bound

@@ -41,7 +41,12 @@ def test_pose_step_converges_and_writes_files(tmp_path):
         "joints.png",
         "tasks.png",
         "torques.png",
+        "singular.png",  # the pose level is filtered by default; nothing fades here
     }
+    assert np.all(
+        result.log.singular_activation["main"][np.isfinite(result.log.singular_values["main"])]
+        == 1.0
+    )
 
 
 def test_custom_scenario_and_context():

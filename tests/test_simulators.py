@@ -168,10 +168,13 @@ def simulator(request) -> str:
 
 def test_commanded_task_acceleration_is_achieved(setup):
     """For a feasible pose task, the acceleration measured from the simulated state (finite
-    differences over one step) is the commanded f*."""
+    differences over one step) is the commanded f*. (Random states come near singular ones,
+    where the default filter would rightly not give f*: it is off here.)"""
     description, sim, dynamics = setup
     frame = description.tool_frame
-    pose = Pose(frame, position=[0.3, 0.1, 0.5], rotation=np.eye(3), kp=50.0, kv=5.0)
+    pose = Pose(
+        frame, position=[0.3, 0.1, 0.5], rotation=np.eye(3), kp=50.0, kv=5.0, singular=False
+    )
     controller = Controller(description, Stack([Level([pose]), Level([JointPosture()])]))
     rng = np.random.default_rng(3)
     fid = dynamics.model.frame_id(frame)

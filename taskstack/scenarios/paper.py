@@ -245,12 +245,17 @@ def paper_limits(spec: Setup, model: ModelInfo, home: np.ndarray) -> tuple[np.nd
 def _tool_tasks(
     context: ScenarioContext, spec: Setup, timeline: Timeline
 ) -> tuple[Orientation, Position]:
-    """The tool's orientation, held, and its position following the setup's path."""
+    """The tool's orientation, held, and its position following the setup's path. The paper's
+    stacks fade singular directions only where it says (the position level of 6.2 and 6.3, with
+    its thresholds): the automatic filter of frame tasks is off here."""
     start = context.frame()
     p0 = np.array(start.position_in_world)
     path = ThereAndBack(p0, p0 + np.array(spec.displacement), timeline)
     tool = context.robot.tool_frame
-    return Orientation(tool, np.array(start.rotation_in_world)), Position(tool, path)
+    return (
+        Orientation(tool, np.array(start.rotation_in_world), singular=False),
+        Position(tool, path, singular=False),
+    )
 
 
 def _stack(

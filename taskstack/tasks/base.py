@@ -73,6 +73,10 @@ class TaskBase(ABC):
     #: Not in the hierarchy: an additive task's torque Jᵀ Λ f* is added to the hierarchy's without
     #: priority or null-space projection (the paper's potential-field baseline, spec §8).
     additive: bool = False
+    #: Fade this task's near-singular directions (spec §6) in a level left at ``singular="auto"``,
+    #: with thresholds derived from the robot (:mod:`taskstack.singularity`). Frame tasks: on
+    #: unless built with ``singular=False``.
+    handles_singularities: bool = False
 
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):

@@ -50,9 +50,15 @@ class _FrameTask(Task):
 
     _rows: slice
 
-    def __init__(self, frame: str, *, name: str | None) -> None:
+    def __init__(self, frame: str, *, name: str | None, singular: bool = True) -> None:
         if not isinstance(frame, str) or not frame:
             raise TaskError(f"frame must be a frame name (str), got {frame!r}")
+        if not isinstance(singular, bool):
+            raise TaskError(
+                f"singular must be True (fade near-singular directions, the default) or False, "
+                f"got {singular!r}"
+            )
+        self.handles_singularities = singular
         self.frame = frame
         self._frame_id = -1
         super().__init__(name=name)
@@ -136,6 +142,8 @@ class Position(_TrackedFrameTask):
             position of the first tick the task is evaluated.
         kp, kv: PD gains, scalar or (3,), 1/s² and 1/s.
         feedforward: add the reference's velocity and acceleration (ẋ_d, ẍ_d).
+        singular: fade the task's near-singular directions (spec §6) with thresholds derived
+            from the robot (:mod:`taskstack.singularity`); False inverts them as they come.
     """
 
     dim = 3
@@ -149,9 +157,10 @@ class Position(_TrackedFrameTask):
         kp: object = DEFAULT_KP,
         kv: object = DEFAULT_KV,
         feedforward: bool = True,
+        singular: bool = True,
         name: str | None = None,
     ) -> None:
-        super().__init__(frame, name=name)
+        super().__init__(frame, name=name, singular=singular)
         label = f"task {self.name!r}"
         self.tracking = Tracking(target, kp, kv, feedforward, 3, (3,), label=label)
 
@@ -179,6 +188,7 @@ class Orientation(_TrackedFrameTask):
             the orientation of the first tick the task is evaluated.
         kp, kv: PD gains, scalar or (3,).
         feedforward: add the reference's angular velocity and acceleration.
+        singular: as for :class:`Position`.
     """
 
     dim = 3
@@ -192,9 +202,10 @@ class Orientation(_TrackedFrameTask):
         kp: object = DEFAULT_KP,
         kv: object = DEFAULT_KV,
         feedforward: bool = True,
+        singular: bool = True,
         name: str | None = None,
     ) -> None:
-        super().__init__(frame, name=name)
+        super().__init__(frame, name=name, singular=singular)
         self.tracking = Tracking(
             target,
             kp,
@@ -235,6 +246,8 @@ class Pose(_FrameTask):
         position, rotation: targets as for :class:`Position` and :class:`Orientation`.
         kp, kv: PD gains, scalar or (6,) ([position; orientation]).
         feedforward: add the references' velocities and accelerations.
+        singular: as for :class:`Position` (the six rows are filtered together, position and
+            orientation rows each in units of their typical σ).
     """
 
     dim = 6
@@ -249,9 +262,10 @@ class Pose(_FrameTask):
         kp: object = DEFAULT_KP,
         kv: object = DEFAULT_KV,
         feedforward: bool = True,
+        singular: bool = True,
         name: str | None = None,
     ) -> None:
-        super().__init__(frame, name=name)
+        super().__init__(frame, name=name, singular=singular)
         kp6, kv6 = gain(f"task {self.name!r} kp", kp, 6), gain(f"task {self.name!r} kv", kv, 6)
         self.position = Position(frame, position, kp=kp6[:3], kv=kv6[:3], feedforward=feedforward)
         self.orientation = Orientation(

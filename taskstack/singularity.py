@@ -1,0 +1,104 @@
+"""The automatic singular filter: near-singular directions of frame tasks faded by default.
+
+A task with ``handles_singularities`` (every frame task unless built with ``singular=False``)
+makes its level filtered (spec §6) when the level's ``singular`` is ``"auto"``, the default. The
+thresholds come from the robot, not from the user:
+
+1. The task's Jacobian is sampled at ``SAMPLES`` joint configurations drawn uniformly in the joint
+   limits (±π where a joint has none), seeded, at set-up.
+2. Its rows are weighted by one factor, so that the median over the samples of the smallest
+   eigenvalue of ``J A⁻¹ Jᵀ`` is 1: for a position, σ is then measured in units of the inverse of
+   the frame's typical heaviest effective mass. One factor for all rows keeps their relative
+   units, so an infeasible level (a pose on a 6-DOF arm below a joint lock) trades its rows off
+   exactly as it does unfiltered.
+
+In these units the level's filter is :data:`AUTO_FILTER`: a direction starts fading when it is
+ten times harder to move than the task's typical hardest (σ < 0.1), and is gone at twenty (σ ≤
+0.05). The weight changes no torque by itself (residuals and the trade-off of an infeasible level
+stay in the rows' units); it sets the units in which the filter measures σ.
+Within the level, the filter caps the task's effective mass at ``1/0.05`` = 20 times its typical
+heaviest; the torque then stays bounded where the unfiltered inverse grows like ``1/√σ``
+(``docs/safety.md`` states the bound measured on the shipped robots).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from taskstack.activation import SingularFilter
+from taskstack.dynamics import DynamicsBackend
+from taskstack.errors import TaskError
+from taskstack.tasks.base import Task, TaskBase
+
+__all__ = ["AUTO_FILTER", "SAMPLES", "RowScale", "row_scale"]
+
+#: The filter of an automatically filtered level, in the scaled units above (dimensionless).
+AUTO_FILTER = SingularFilter(sigma_high=0.3, sigma_low=0.05)
+#: Configurations sampled per task to find its typical σ.
+SAMPLES = 64
+#: Eigenvalues below this fraction of tr(J A⁻¹ Jᵀ) are a task's structural rank deficiency (a frame
+#: that cannot move in some direction at all), left out of its typical σ.
+_STRUCTURAL_RTOL = 1e-9
+
+
+class RowScale(NamedTuple):
+    """How a task's rows are weighted in an automatically filtered level.
+
+    Attributes:
+        scale: (m,) weight of each row, ``1/√typical_sigma`` (one value: the rows keep their
+            relative units, so an infeasible level trades them off as without the filter).
+        typical_sigma: the median over the samples of the smallest eigenvalue of the task's
+            ``J A⁻¹ Jᵀ`` (1/kg for a position; for a pose, in its mixed rows' units).
+    """
+
+    scale: np.ndarray
+    typical_sigma: float
+
+
+def row_scale(
+    dynamics: DynamicsBackend, task: TaskBase, *, samples: int = SAMPLES, seed: int = 0
+) -> RowScale:
+    """The row scale of ``task`` (bound to ``dynamics.model``) for :data:`AUTO_FILTER`.
+
+    Raises TaskError for a task that is not a single block (a TaskGroup: its blocks change from tick
+    to tick) and for one whose Jacobian is zero at every sample (a frame fixed to the base).
+    """
+    if not isinstance(task, Task):
+        raise TaskError(
+            f"task {task.name!r} ({type(task).__name__}) asks for the automatic singular filter, "
+            "which only a single-block Task can have; give its level an explicit "
+            "SingularFilter or singular=None"
+        )
+    model = dynamics.model
+    lower = np.where(np.isfinite(model.position_lower), model.position_lower, -np.pi)
+    upper = np.where(np.isfinite(model.position_upper), model.position_upper, np.pi)
+    rng = np.random.default_rng(seed)
+    frames = task.frames()
+    grams = []
+    for q in rng.uniform(lower, upper, size=(samples, model.nv)):
+        state = dynamics.compute(q, np.zeros(model.nv), frames)
+        J = np.asarray(task.jacobian(state), dtype=float)
+        grams.append(J @ state.solve_mass(J.T))
+    typical = _typical_smallest(np.array(grams), task.name)
+    scale = np.full(len(grams[0]), 1.0 / np.sqrt(typical))
+    scale.setflags(write=False)
+    return RowScale(scale, typical)
+
+
+def _typical_smallest(grams: np.ndarray, name: str) -> float:
+    """Median over the samples of the smallest eigenvalue of each Gram (samples, k, k), leaving
+    out eigenvalues that are round-off of a structural zero."""
+    smallest = []
+    for G in grams:
+        sigma = np.linalg.eigvalsh(G)
+        live = sigma[sigma > _STRUCTURAL_RTOL * max(float(np.trace(G)), 0.0)]
+        if len(live):
+            smallest.append(live[0])
+    if not smallest:
+        raise TaskError(
+            f"task {name!r} has a zero Jacobian at every sampled configuration (its frame cannot "
+            "move); nothing to filter: build it with singular=False"
+        )
+    return float(np.median(smallest))
