@@ -16,7 +16,14 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["cholesky_inverses", "filtered_children", "level_branches", "split_nodes", "warm_up"]
+__all__ = [
+    "cholesky_inverses",
+    "filtered_children",
+    "level_branches",
+    "split_nodes",
+    "warm_up",
+    "weighted_sigmas",
+]
 
 
 def warm_up() -> None:
@@ -36,6 +43,7 @@ def warm_up() -> None:
         np.ones((1, 1, 2)), np.ones((1, 1)), np.ones((1, 1, 1)), np.ones((1, 1)), np.ones((1, 1)),
         np.zeros(1, dtype=np.int64), np.zeros((1, 2)), eye,
     )  # fmt: skip
+    weighted_sigmas(eye, 0, 2, np.ones(2))
 
 
 def _plain(array: np.ndarray) -> np.ndarray:
@@ -49,6 +57,69 @@ def cholesky_inverses(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For symmetric G (B, k, k) float: whether each is positive definite (B,) bool and the
     inverse R⁻¹ of its lower Cholesky factor (B, k, k), identity where it is not (G⁻¹ = R⁻ᵀ R⁻¹)."""
     return _cholesky_inverses(_plain(G))
+
+
+def weighted_sigmas(L_inv: np.ndarray, start: int, stop: int, w: np.ndarray) -> np.ndarray:
+    """σ (B, m) ascending of ``W L_kk L_kkᵀ W`` for the diagonal block rows ``start:stop`` of
+    lower-triangular inverse factors ``L_inv`` (B, k, k) (``L_kk⁻¹`` is that block of ``L⁻¹``) and
+    row weights w (m,) > 0: ``σ_i = 1 / s_i(L_kk⁻¹ W⁻¹)²``."""
+    return _weighted_sigmas(_plain(L_inv), int(start), int(stop), _plain(w))
+
+
+@numba.njit(cache=True, nogil=True)
+def _weighted_sigmas(L_inv: np.ndarray, start: int, stop: int, w: np.ndarray) -> np.ndarray:
+    size, m = L_inv.shape[0], stop - start
+    out = np.empty((size, m))
+    X = np.empty((m, m))
+    S = np.empty((m, m))
+    for b in range(size):
+        for i in range(m):
+            for j in range(m):
+                X[i, j] = L_inv[b, start + i, start + j] / w[j]
+        for i in range(m):  # S = Xᵀ X, whose eigenvalues are s_i(X)²
+            for j in range(m):
+                total = 0.0
+                for k in range(m):
+                    total += X[k, i] * X[k, j]
+                S[i, j] = total
+        eigenvalues = _jacobi_eigenvalues(S)
+        for i in range(m):
+            out[b, i] = 1.0 / eigenvalues[m - 1 - i]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _jacobi_eigenvalues(S: np.ndarray) -> np.ndarray:
+    """Eigenvalues (ascending) of a small symmetric matrix by cyclic Jacobi rotations (accurate to
+    round-off; S is overwritten)."""
+    m = S.shape[0]
+    for _ in range(50):
+        off = 0.0
+        scale = 0.0
+        for i in range(m):
+            scale += S[i, i] * S[i, i]
+            for j in range(i + 1, m):
+                off += S[i, j] * S[i, j]
+        if off <= 1e-32 * scale:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                if S[p, q] == 0.0:
+                    continue
+                theta = (S[q, q] - S[p, p]) / (2.0 * S[p, q])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):  # columns p, q
+                    a, b = S[k, p], S[k, q]
+                    S[k, p], S[k, q] = c * a - s * b, s * a + c * b
+                for k in range(m):  # rows p, q
+                    a, b = S[p, k], S[q, k]
+                    S[p, k], S[q, k] = c * a - s * b, s * a + c * b
+    values = np.empty(m)
+    for i in range(m):
+        values[i] = S[i, i]
+    return np.sort(values)
 
 
 def level_branches(

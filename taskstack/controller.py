@@ -163,6 +163,7 @@ class Controller:
             self._solve_options.update(max_subsets=max_subsets, check=False)
         # Row scales of the tasks in automatically filtered levels, by id (the task kept alive).
         self._row_scales: dict[int, tuple[TaskBase, np.ndarray]] = {}
+        self._level_scales: dict[int, tuple[Level, tuple[TaskBase, ...], dict | None]] = {}
         for level in self.stack.levels:
             self._scales_of(level)
 
@@ -177,15 +178,21 @@ class Controller:
 
     def _scales_of(self, level: Level) -> dict[int, np.ndarray] | None:
         """The row scale of each task of an automatically filtered level (sampled once per task,
-        at set-up or, for a task inserted later, at its first tick); None if the level is not."""
-        if not _automatic(level):
-            return None
-        scales = {}
-        for task in level.tasks:
-            key = id(task)
-            if key not in self._row_scales:
-                self._row_scales[key] = (task, row_scale(self.dynamics, task).scale)
-            scales[key] = self._row_scales[key][1]
+        at set-up or, for a task inserted later, at its first tick); None if the level is not.
+        Recomputed only when the level's tasks change."""
+        tasks = level.tasks
+        cached = self._level_scales.get(id(level))
+        if cached is not None and cached[0] is level and cached[1] == tasks:
+            return cached[2]
+        scales: dict[int, np.ndarray] | None = None
+        if _automatic(level):
+            scales = {}
+            for task in tasks:
+                key = id(task)
+                if key not in self._row_scales:
+                    self._row_scales[key] = (task, row_scale(self.dynamics, task).scale)
+                scales[key] = self._row_scales[key][1]
+        self._level_scales[id(level)] = (level, tasks, scales)
         return scales
 
     @property
@@ -253,7 +260,7 @@ class Controller:
                         Block.trusted(evaluation.jacobian, evaluation.compensated_command, h, name)
                     )
             if isinstance(singular, SingularFilter):
-                levels.append(FilteredLevel(blocks, singular, weights if scales else None))
+                levels.append(FilteredLevel.trusted(blocks, singular, weights if scales else None))
             else:
                 levels.append(blocks)
         if not self._warned_empty and not additive and not any(levels):

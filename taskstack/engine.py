@@ -88,7 +88,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -212,6 +212,16 @@ class FilteredLevel(Sequence):
                     raise ValueRangeError(f"row weights must be > 0, got {w}")
                 self.weights.append(w)
 
+    @classmethod
+    def trusted(
+        cls, blocks: list[Block], singular: SingularFilter, weights: list[np.ndarray] | None
+    ) -> FilteredLevel:
+        """A FilteredLevel from values already checked (weights (m_i,) > 0 per block, or None):
+        the control loop's constructor, without re-validation."""
+        level = object.__new__(cls)
+        level.blocks, level.singular, level.weights = blocks, singular, weights
+        return level
+
     def row_weights(self, indices: Sequence[int]) -> np.ndarray | None:
         """The weights of the blocks ``indices``' rows, concatenated; None if unweighted."""
         if self.weights is None or not indices:
@@ -220,6 +230,9 @@ class FilteredLevel(Sequence):
 
     def __getitem__(self, index: int) -> Block:  # type: ignore[override]
         return self.blocks[index]
+
+    def __iter__(self) -> Iterator[Block]:
+        return iter(self.blocks)
 
     def __len__(self) -> int:
         return len(self.blocks)
@@ -862,8 +875,8 @@ class _Solver:
         """
         rows = self.rows
         present = [k for k, r in enumerate(rows) if r is not None]
-        if not present or any(rows[k].singular is not None for k in present):
-            return None
+        if not present or rows[present[-1]].singular is not None:
+            return None  # a filtered level is taken here only above the lowest, when silent
         n = self.mass.n
         if sum(rows[k].J.shape[0] for k in present[:-1]) > n:
             return None  # the all-on branch's upper levels cannot all be full rank
@@ -916,6 +929,9 @@ class _Solver:
                 L_inv = _certified_blocks(G0, [rows[k].norms2.sum() for k in top], spans, self)
                 if L_inv is None:
                     return None
+                silent = self._silent_filters(top, spans, L_inv[None])
+                if silent is None:
+                    return None
                 W = L_inv @ J
                 y = L_inv @ f
                 u[:] = W.T @ y
@@ -947,6 +963,9 @@ class _Solver:
                     norms2 = np.einsum("bij,bij->b", block, block)
                     if not np.all(norms2 * (self.rank_rtol * scale) < 1.0):
                         return None
+                silent = self._silent_filters(top, spans, L_inv)
+                if silent is None:
+                    return None
                 W = L_inv @ (J[None] * mask[:, :, None])
                 y = (L_inv @ (f * mask)[:, :, None])[:, :, 0]  # (B, rows)
                 u = np.einsum("brn,br->bn", W, y)
@@ -957,7 +976,7 @@ class _Solver:
                     P = _eye(n) - W.transpose(0, 2, 1) @ W
             for k in top:
                 m_k = rows[k].J.shape[0]
-                diagnostics[k] = (m_k, m_k, ())
+                diagnostics[k] = (m_k, m_k, silent.get(k, ()))
         if tall:
             level = rows[last]
             mask = level_masks.get(last)
@@ -999,6 +1018,27 @@ class _Solver:
         # leaf 0: every block on
         return self._result(weights @ u, u[0], diagnostics, size, level_u)
 
+    def _silent_filters(
+        self, top: list[int], spans: list[slice], L_inv: np.ndarray
+    ) -> dict[int, tuple[tuple[float, float], ...]] | None:
+        """For the filtered levels among the stacked ``top`` (rows ``spans`` of the factor's
+        inverse ``L_inv``, (B, rows, rows)), their (σ, 1.0) diagnostics when every direction of
+        every branch is at or above the filter's sigma_high — the filter then changes nothing —
+        else None. The level's projected Gram is ``L_kk L_kkᵀ`` (``L_kk⁻¹`` is the diagonal block of
+        ``L⁻¹``), so its weighted σ are ``1 / s_i(L_kk⁻¹ W⁻¹)²``."""
+        silent: dict[int, tuple[tuple[float, float], ...]] = {}
+        for k, span in zip(top, spans, strict=True):
+            rows = self.rows[k]
+            if rows is None or rows.singular is None:
+                continue
+            m = span.stop - span.start
+            w = np.ones(m) if rows.weights is None else rows.weights
+            sigma = _kernels.weighted_sigmas(L_inv, span.start, span.stop, w)  # (B, m) ascending
+            if not np.all(sigma[:, 0] >= rows.singular.sigma_high):
+                return None
+            silent[k] = tuple(zip(sigma[0].tolist(), [1.0] * m, strict=True))  # leaf 0: all on
+        return silent
+
     def _fused_plain(self, present: list[int]) -> EngineResult | None:
         """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only."""
         rows, n = self.rows, self.mass.n
@@ -1021,13 +1061,16 @@ class _Solver:
             L_inv = _certified_blocks(J @ J.T, [rows[k].norms2.sum() for k in top], spans, self)
             if L_inv is None:
                 return None
+            silent = self._silent_filters(top, spans, L_inv[None])
+            if silent is None:
+                return None
             W = L_inv @ J
             y = L_inv @ f
             u = W.T @ y
             if tall:
                 P = _eye(n) - W.T @ W
             for k, span in zip(top, spans, strict=True):
-                diagnostics[k] = (rows[k].J.shape[0], rows[k].J.shape[0], ())
+                diagnostics[k] = (rows[k].J.shape[0], rows[k].J.shape[0], silent.get(k, ()))
                 if self.parts:
                     level_u[k] = W[span].T @ y[span]  # the level's rows of the stacked solution
         if tall:

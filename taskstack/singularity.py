@@ -13,12 +13,14 @@ thresholds come from the robot, not from the user:
    exactly as it does unfiltered.
 
 In these units the level's filter is :data:`AUTO_FILTER`: a direction starts fading when it is
-ten times harder to move than the task's typical hardest (σ < 0.1), and is gone at twenty (σ ≤
-0.05). The weight changes no torque by itself (residuals and the trade-off of an infeasible level
-stay in the rows' units); it sets the units in which the filter measures σ.
-Within the level, the filter caps the task's effective mass at ``1/0.05`` = 20 times its typical
-heaviest; the torque then stays bounded where the unfiltered inverse grows like ``1/√σ``
-(``docs/safety.md`` states the bound measured on the shipped robots).
+about three times harder to move than the task's typical hardest (σ < 0.3), and is gone at twenty
+(σ ≤ 0.05); the wide band keeps the fade gradual when the arm sweeps through it at speed. The
+weight changes no torque by itself (residuals and the trade-off of an infeasible level stay in the
+rows' units); it sets the units in which the filter measures σ. Within the level the filter caps
+the task's effective mass at 20 times its typical heaviest, so the level's torque is bounded by
+its command, ``‖τ_k‖_{A⁻¹} ≤ ‖W d_k‖ / √0.05`` (W the weight, d_k the level's demand), where the
+unfiltered inverse grows like ``1/√σ``. ``docs/safety.md`` states the bound measured on the
+shipped robots.
 """
 
 from __future__ import annotations

@@ -70,9 +70,7 @@ class Level:
     ) -> None:
         auto = isinstance(singular, str) and singular == "auto"
         if not (auto or singular is None or isinstance(singular, SingularFilter)):
-            raise StackError(
-                f"singular must be 'auto', a SingularFilter or None, got {singular!r}"
-            )
+            raise StackError(f"singular must be 'auto', a SingularFilter or None, got {singular!r}")
         self.singular = singular
         if isinstance(tasks, TaskBase):
             tasks = [tasks]

@@ -473,3 +473,34 @@ def test_no_block_is_made_exact_during_a_demotion():
     # x would no longer be the last exact block and its blend would stop with a jump.
     roles = plan.update(["w", "x", "y", "z"], t=0.03, levels=[0, 0, 0, 1], fading=1.0)
     assert "y" in plan.surplus and roles.demoting == "x" and 0.0 < roles.weight < 1.0
+
+
+def test_a_silent_filter_takes_the_fused_path_with_the_references_result():
+    """A filtered level whose every direction is above sigma_high (in every branch) changes
+    nothing: the one-factorisation path takes it, with the reference's τ and (σ, 1) diagnostics,
+    with and without transitions and row weights."""
+    rng = np.random.default_rng(12)
+    n = 7
+    A = random_spd(rng, n)
+    for h, weights in (
+        (1.0, None),
+        (0.4, None),
+        (1.0, [np.full(3, 2.0)]),
+        (0.6, [np.array([1.0, 2.0, 3.0])]),
+    ):
+        J = rng.normal(size=(3, n))
+        band = SingularFilter(sigma_high=1e-4, sigma_low=1e-5)
+        levels = [
+            [Block(rng.normal(size=(1, n)), rng.normal(size=1), 0.5, "top")],
+            FilteredLevel([Block(J, rng.normal(size=3), h, "pose")], band, weights),
+            [Block(np.eye(n), rng.normal(size=n), 1.0, "posture")],
+        ]
+        fast = solve(A, levels)
+        reference = engine_reference.solve(A, levels)
+        np.testing.assert_allclose(fast.tau, reference.tau, rtol=RTOL, atol=1e-10)
+        np.testing.assert_allclose(
+            [s for s, _ in fast.levels[1].directions],
+            [s for s, _ in reference.levels[1].directions],
+            rtol=1e-8,
+        )
+        assert all(h_dir == 1.0 for _, h_dir in fast.levels[1].directions)

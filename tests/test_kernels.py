@@ -129,3 +129,21 @@ def test_read_only_and_strided_inputs_are_taken():
         J, np.ones(2), np.full(2, 3.0), np.ones((1, 2)), u, P, free, 1e-9
     )
     assert rank.tolist() == [1] and rows_on.tolist() == [2]
+
+
+def test_weighted_sigmas_match_numpy():
+    """σ of W L_kk L_kkᵀ W from the inverse factor's diagonal block, against eigvalsh."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        k = int(rng.integers(2, 9))
+        X = rng.normal(size=(k, k))
+        G = X @ X.T * 10.0 ** rng.uniform(-3, 3) + 1e-3 * np.eye(k)
+        L = np.linalg.cholesky(G)
+        L_inv = np.linalg.inv(L)[None]
+        start = int(rng.integers(0, k - 1))
+        stop = int(rng.integers(start + 1, k + 1))
+        w = rng.uniform(0.1, 10.0, stop - start)
+        block = L[start:stop, start:stop]
+        expected = np.linalg.eigvalsh((w[:, None] * block) @ (w[:, None] * block).T)
+        got = _kernels.weighted_sigmas(L_inv, start, stop, w)[0]
+        np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-12 * expected.max())

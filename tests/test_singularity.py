@@ -305,3 +305,41 @@ def test_a_target_beyond_reach_settles_with_the_default_stack(robot_name):
         assert np.max(np.abs(log.tau) / effort) < 6.0  # measured 0.96 (arm6), 4.3 (Panda)
         assert np.abs(log.dq[-250:]).max() < 1e-3  # at rest over the last 0.5 s
         assert log.singular_activation["main"][-1].min() < 0.5  # held by the fading direction
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_the_filtered_level_torque_is_bounded_by_its_command(robot_name):
+    """``‖τ‖_{A⁻¹} ≤ ‖W f̂‖ / √σ_lo`` for the pose level alone, at singular configurations, near
+    them and over the joint range; the unfiltered level breaks it near the singularities."""
+    from taskstack.engine import Block, FilteredLevel, solve
+
+    robot = load(robot_name)
+    controller, pose = _readme_stack(robot)
+    dynamics, model = controller.dynamics, controller.model
+    weight = row_scale(dynamics, pose).scale
+    singular = singular_configurations(robot_name)
+    rng = np.random.default_rng(3)
+    states = [
+        *singular,
+        *(q + s * _line(q, i) for i, q in enumerate(singular) for s in np.geomspace(1e-4, 0.1, 7)),
+        *rng.uniform(*_limits(model), size=(50, model.nv)),
+    ]
+    worst_unfiltered = 0.0
+    for q in states:
+        dq = rng.uniform(-1.0, 1.0, model.nv) * model.velocity_limit
+        _set_target_near(controller, pose, q, rng)
+        state = dynamics.compute(q, dq, pose.frames())
+        evaluation = pose.evaluate(state, 0.0)
+        block = Block(evaluation.jacobian, evaluation.compensated_command)
+        bound = np.linalg.norm(weight * block.command) / np.sqrt(AUTO_FILTER.sigma_low)
+        for level, filtered in (
+            (FilteredLevel([block], AUTO_FILTER, [weight]), True),
+            ([block], False),
+        ):
+            tau = solve(state.mass_matrix, [level]).tau
+            size = float(np.sqrt(tau @ state.solve_mass(tau)))
+            if filtered:
+                assert size <= bound * (1 + 1e-9)
+            else:
+                worst_unfiltered = max(worst_unfiltered, size / bound)
+    assert worst_unfiltered > 1.5  # measured 2.5 (arm6), 17 (UR5, Panda)
