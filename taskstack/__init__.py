@@ -11,7 +11,16 @@ from taskstack.controller import Controller, TaskRecord, TorqueRecord
 from taskstack.engine import Block, EngineResult, solve
 from taskstack.errors import TaskstackError
 from taskstack.stack import Level, Stack
-from taskstack.tasks import JointLimits, JointPosture, Orientation, Pose, Position, Task, TaskGroup
+from taskstack.tasks import (
+    JointLimits,
+    JointPosture,
+    JointVelocityLimits,
+    Orientation,
+    Pose,
+    Position,
+    Task,
+    TaskGroup,
+)
 
 __version__ = "0.1.0"
 
@@ -21,6 +30,7 @@ __all__ = [
     "EngineResult",
     "JointLimits",
     "JointPosture",
+    "JointVelocityLimits",
     "Level",
     "Orientation",
     "Pose",

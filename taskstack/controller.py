@@ -37,7 +37,13 @@ from taskstack.engine import (
     solve,
     warm_up,
 )
-from taskstack.errors import EmptyStackWarning, NonFiniteError, TaskError, TimeError
+from taskstack.errors import (
+    EmptyStackWarning,
+    NonFiniteError,
+    TaskError,
+    TimeError,
+    VelocityLimitWarning,
+)
 from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
@@ -87,6 +93,8 @@ class TorqueRecord:
         engine: the engine's diagnostics (per-level rank and residual, subsets evaluated).
         over_limit: the joints whose torque limit the stack's torque exceeded at this tick
             (before any enforcement), by name.
+        over_velocity: the joints whose |q̇| exceeded their velocity limit at this tick, by name
+            (the first such tick of a run also warns: VelocityLimitWarning).
         level_scale: with ``torque_limits="enforce"``, the share of each level's part of the
             torque that was kept (one per level, then one for the additive tasks), 1.0 where it
             fit whole; () when nothing had to give way.
@@ -98,6 +106,7 @@ class TorqueRecord:
     engine: EngineResult
     over_limit: tuple[str, ...] = ()
     level_scale: tuple[float, ...] = ()
+    over_velocity: tuple[str, ...] = ()
 
 
 class Controller:
@@ -158,6 +167,7 @@ class Controller:
         self._fading = 1.0  # φ of the last tick: how much fading directions multiplied its leaves
         self._last_time = -math.inf  # ticks come at non-decreasing times
         self._warned_empty = False
+        self._warned_velocity = False
         self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
         if engine == "fast":
             self._solve_options.update(max_subsets=max_subsets, check=False)
@@ -226,6 +236,8 @@ class Controller:
         self.stack.advance(t)
         active = self.stack.active(t)
         state = self.dynamics.compute(q, dq, self.stack.frames())
+        too_fast = np.abs(state.dq) > self.model.velocity_limit
+        over_velocity = self._over_velocity(too_fast, state.dq, t) if too_fast.any() else ()
         levels: list[Sequence[Block]] = []
         additive: list[tuple[float, TaskEvaluation]] = []
         evaluated: list[tuple[str, str, float, TaskEvaluation | None]] = []
@@ -333,7 +345,24 @@ class Controller:
             engine=result,
             over_limit=tuple(names[j] for j in over) if over else (),
             level_scale=scale,
+            over_velocity=over_velocity,
         )
+
+    def _over_velocity(self, too_fast: np.ndarray, dq: np.ndarray, t: float) -> tuple[str, ...]:
+        """The joints faster than their velocity limit; warns at the first such tick of a run."""
+        joints = tuple(self.model.joint_names[j] for j in np.flatnonzero(too_fast))
+        if not self._warned_velocity:
+            self._warned_velocity = True
+            j = int(np.argmax(np.abs(dq) / self.model.velocity_limit))
+            warnings.warn(
+                f"at t = {t} s joint {self.model.joint_names[j]!r} moves at {dq[j]:.4g} rad/s, "
+                f"beyond its velocity limit {self.model.velocity_limit[j]:.4g} rad/s "
+                f"({len(joints)} joint(s) over): the torque is outside the bound the default "
+                "stacks keep (docs/safety.md); record.over_velocity names them every tick",
+                VelocityLimitWarning,
+                stacklevel=3,
+            )
+        return joints
 
     def _level_parts(
         self, state: object, levels: Sequence[Sequence[Block]], result: EngineResult
@@ -354,6 +383,7 @@ class Controller:
         self._plan.reset()
         self._fading = 1.0
         self._last_time = -math.inf
+        self._warned_velocity = False
 
 
 def _automatic(level: Level) -> bool:

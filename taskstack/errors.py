@@ -92,3 +92,8 @@ class TaskError(TaskstackError, ValueError):
 
 class EmptyStackWarning(UserWarning):
     """A tick with no active task: the torque is 0, gravity is not compensated."""
+
+
+class VelocityLimitWarning(UserWarning):
+    """The joint state given to the controller moves a joint faster than its velocity limit: the
+    torque is then outside the bound the default stacks keep (docs/safety.md)."""

@@ -50,6 +50,9 @@ class RunMetrics:
             combined by the ordered coupling instead of exactly (0: exact IDVA throughout).
         ticks_over_torque_limit: ticks at which the stack's torque exceeded a joint's limit
             (before any enforcement).
+        velocity_limit_ratio: largest |q̇_j| / velocity limit over joints and ticks (> 1: a joint
+            ran faster than its limit; the default stacks' torque bound then no longer holds).
+        ticks_over_velocity_limit: ticks at which some joint ran faster than its limit.
     """
 
     duration: float
@@ -62,6 +65,8 @@ class RunMetrics:
     max_subsets_evaluated: int = 0
     approximated_ticks: int = 0
     ticks_over_torque_limit: int = 0
+    velocity_limit_ratio: float = 0.0
+    ticks_over_velocity_limit: int = 0
 
     def as_dict(self) -> dict:
         """Plain dict, strict-JSON serialisable: NaN and ±inf become None."""
@@ -74,6 +79,8 @@ class RunMetrics:
             f"max torque step between ticks  {self.max_torque_step:.4g} N·m",
             f"max |torque| / effort limit     {self.torque_limit_ratio:.3f}"
             f" ({self.ticks_over_torque_limit} ticks over a limit)",
+            f"max |q̇| / velocity limit        {self.velocity_limit_ratio:.3f}"
+            f" ({self.ticks_over_velocity_limit} ticks over a limit)",
             f"engine: up to {self.max_subsets_evaluated} solves a tick, "
             + (
                 "exact IDVA throughout"
@@ -106,6 +113,7 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
     period = float(np.median(np.diff(log.time))) if len(log.time) > 1 else 0.0
     margin = np.minimum(log.q - model.position_lower, model.position_upper - log.q).min(axis=0)
     max_tau = np.abs(log.tau).max(axis=0)
+    speed = np.abs(log.dq) / model.velocity_limit  # (T, n); 0 where a joint has no limit
     tasks = {}
     for name in log.task_names:
         h = np.nan_to_num(log.activation[name])
@@ -131,4 +139,6 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         ticks_over_torque_limit=int(np.count_nonzero(log.over_limit.any(axis=1)))
         if log.over_limit.size
         else 0,
+        velocity_limit_ratio=float(speed.max()) if speed.size else 0.0,
+        ticks_over_velocity_limit=int(np.count_nonzero((speed > 1.0).any(axis=1))),
     )

@@ -32,7 +32,8 @@ def _parts(task, dynamics, q, dq, frames):
 @pytest.mark.parametrize("name", TASKS)
 def test_task_conformance(name, robot):
     """Per block: shapes, finiteness, determinism, f̂ = f* + J A⁻¹(b + g) − J̇q̇, activation in
-    [0, 1], and Jacobian and drift against finite differences (error = target − x)."""
+    [0, 1], and Jacobian and drift against finite differences (error = target − x; in q̇ for a
+    velocity-level task)."""
     robot_desc = registry().robots.get_obj(robot)
     dynamics = registry().dynamics.get_obj("pinocchio")(robot_desc)
     model = dynamics.model
@@ -63,6 +64,12 @@ def test_task_conformance(name, robot):
                     _parts(task, dynamics, q - eps * v, dq, frames),
                 )
             )
+            if task.velocity_level:  # x is a velocity: J maps q̇ to it
+                plus_minus[-1] = (
+                    v,
+                    _parts(task, dynamics, q, dq + eps * v, frames),
+                    _parts(task, dynamics, q, dq - eps * v, frames),
+                )
         jac_plus = _parts(task, dynamics, q + eps * dq, dq, frames)
         jac_minus = _parts(task, dynamics, q - eps * dq, dq, frames)
         for part, ev in parts:

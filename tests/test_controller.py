@@ -302,3 +302,25 @@ def test_a_tick_with_no_active_task_warns_once(arm6):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # only once per controller
         controller.compute(q, dq, 0.03)
+
+
+def test_joints_beyond_their_velocity_limit_are_named_and_warned_once_per_run(arm6):
+    import warnings
+
+    from taskstack.errors import VelocityLimitWarning
+
+    controller = Controller(arm6, Stack([[JointPosture()]]))
+    q = np.array(arm6.home_q)
+    limit = controller.model.velocity_limit
+    assert controller.compute(q, 0.99 * limit, 0.0).over_velocity == ()
+    fast = 0.5 * limit
+    fast[[1, 4]] = [1e3, -2.0 * limit[4]]
+    with pytest.warns(VelocityLimitWarning, match=r"joint 'shoulder_pitch' moves at 1000 rad/s"):
+        record = controller.compute(q, fast, 0.01)
+    assert record.over_velocity == ("shoulder_pitch", "wrist_pitch")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per run
+        assert controller.compute(q, fast, 0.02).over_velocity == record.over_velocity
+    controller.reset()
+    with pytest.warns(VelocityLimitWarning):
+        controller.compute(q, fast, 0.0)

@@ -76,3 +76,45 @@ def test_joint_list_is_checked():
     for joints in (["elbow_pitch", "elbow_pitch"], 5, "elbow_pitch", [1]):
         with pytest.raises(TaskError, match="distinct joint names"):
             JointLimits(joints=joints)
+
+
+def test_velocity_limits_buffer_activation_and_command(dynamics):
+    from taskstack import JointVelocityLimits
+
+    task = JointVelocityLimits(limits=2.0, fraction=0.75, kd=10.0)
+    task.bind(dynamics.model)
+    n = dynamics.model.nv
+    q = np.zeros(n)
+    speeds = np.array([0.0, 1.4, 1.5, 1.75, -2.0, 3.0])[:n]
+    parts = {p.name: p for p in task.parts(dynamics.compute(q, speeds), 0.0)}
+    names = dynamics.model.joint_names
+    h = [parts[j].activation for j in names]
+    np.testing.assert_allclose(h, [0.0, 0.0, 0.0, 0.5, 1.0, 1.0][:n], atol=1e-12)
+    # commanded back to the buffer's inner edge, with the sign of the motion
+    assert parts[names[3]].command[0] == pytest.approx(10.0 * (1.5 - 1.75))
+    assert parts[names[4]].command[0] == pytest.approx(10.0 * (-1.5 + 2.0))
+    assert parts[names[4]].jacobian[0].tolist() == np.eye(n)[4].tolist()
+    # C¹ in |q̇| across the buffer
+    grid = np.linspace(1.4, 2.1, 701)
+    values = []
+    for v in grid:
+        state = dynamics.compute(q, np.full(n, v))
+        values.append(task.parts(state, 0.0)[0].activation)
+    slope = np.diff(values) / np.diff(grid)
+    assert np.all(slope >= -1e-12) and slope.max() == pytest.approx(np.pi / 2 / 0.5, rel=1e-2)
+
+
+def test_velocity_limits_checks(dynamics):
+    from taskstack import JointVelocityLimits
+    from taskstack.errors import TaskError
+
+    for fraction in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueRangeError, match="fraction"):
+            JointVelocityLimits(fraction=fraction)
+    with pytest.raises(TaskError, match="distinct joint names"):
+        JointVelocityLimits(joints=["a", "a"])
+    bad = JointVelocityLimits(limits={dynamics.model.joint_names[0]: 0.0})
+    with pytest.raises(ValueRangeError, match="velocity limit must be finite and > 0"):
+        bad.bind(dynamics.model)
+    with pytest.raises(UnknownJointError):
+        JointVelocityLimits(joints=["elbow"]).bind(dynamics.model)

@@ -18,16 +18,21 @@ def test_summarize(dynamics):
     tau[3, 0] = 75.0  # half of base_yaw's 150 N·m, a step of 75 in and out
     error = np.zeros((ticks, 3))
     error[:, 0] = np.arange(ticks)  # ‖e‖ = 0 … 9
+    dq = np.zeros_like(q)
+    dq[[2, 7], 4] = 1.5 * model.velocity_limit[4]  # wrist_pitch over its limit at two ticks
+    dq[5, 0] = -0.5 * model.velocity_limit[0]
     log = RunLog(
         np.arange(ticks) * 0.002,
         q,
-        np.zeros_like(q),
+        dq,
         tau,
         joint_names=model.joint_names,
         activation={"p": np.r_[np.zeros(5), np.ones(5)]},
         error={"p": error},
     )
     metrics = summarize(log, model)
+    assert metrics.velocity_limit_ratio == pytest.approx(1.5)
+    assert metrics.ticks_over_velocity_limit == 2
     assert metrics.ticks == ticks and metrics.duration == pytest.approx(0.02)
     assert metrics.max_torque_step == 75.0 and metrics.max_torque["base_yaw"] == 75.0
     assert metrics.torque_limit_ratio == pytest.approx(0.5)

@@ -343,3 +343,35 @@ def test_the_filtered_level_torque_is_bounded_by_its_command(robot_name):
             else:
                 worst_unfiltered = max(worst_unfiltered, size / bound)
     assert worst_unfiltered > 1.5  # measured 2.5 (arm6), 17 (UR5, Panda)
+
+
+@pytest.mark.parametrize("robot_name", ["arm6", "ur5", "panda"])
+def test_with_velocity_limits_and_torque_limits_the_arm_stays_within_every_limit(robot_name):
+    """The same path to 4 cm beyond reach, with JointVelocityLimits in a top level and the torque
+    limits enforced at the controller and at the simulated actuators: no joint exceeds its
+    velocity limit (without it: 2–6 times the limit while the arm stretches), no torque its
+    effort limit, and the arm comes to rest."""
+    from taskstack import JointVelocityLimits
+
+    robot = load(robot_name)
+    pose = Pose(robot.tool_frame)
+    stack = Stack(
+        [
+            Level([JointVelocityLimits()], name="limits"),
+            Level([pose], name="main"),
+            Level([JointPosture()], name="posture"),
+        ]
+    )
+    controller = Controller(robot, stack, torque_limits="enforce")
+    start = np.array(controller.frame(robot.tool_frame, robot.home_q).position_in_world)
+    target = _beyond_reach(robot, controller, 0.04)
+    pose.set_target(position=MinimumJerk(start, target, duration=2.0, start_time=0.0))
+    simulator = registry().simulators.get_obj("mujoco")(robot)
+    try:
+        log = run(controller, simulator, 4.0, saturate=True)
+    finally:
+        simulator.close()
+    model = controller.model
+    assert np.max(np.abs(log.dq) / model.velocity_limit) < 1.0  # measured 0.96–0.99
+    assert np.all(np.abs(log.tau) <= model.effort_limit * (1 + 1e-9))
+    assert np.abs(log.dq[-250:]).max() < 1e-3

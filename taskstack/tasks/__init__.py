@@ -1,7 +1,8 @@
 """Tasks: what the robot should do, as Jacobian, drift, command and activation.
 
-Built in: :class:`Position`, :class:`Orientation`, :class:`Pose` of a frame, :class:`JointPosture`
-and :class:`JointLimits` (a TaskGroup: one block per joint in its buffer).
+Built in: :class:`Position`, :class:`Orientation`, :class:`Pose` of a frame, :class:`JointPosture`,
+:class:`JointLimits` and :class:`JointVelocityLimits` (TaskGroups: one block per joint in its
+buffer).
 Write your own by subclassing :class:`Task` (see :mod:`taskstack.tasks.base`) and register it with the
 ``taskstack_register_tasks`` hook.
 """
@@ -9,13 +10,14 @@ Write your own by subclassing :class:`Task` (see :mod:`taskstack.tasks.base`) an
 from taskstack.tasks.base import Task, TaskBase, TaskEvaluation, TaskGroup, TaskPart
 from taskstack.tasks.collision import CollisionAvoidance
 from taskstack.tasks.frame import Orientation, Pose, Position
-from taskstack.tasks.limits import JointLimits
+from taskstack.tasks.limits import JointLimits, JointVelocityLimits
 from taskstack.tasks.posture import JointPosture
 
 __all__ = [
     "CollisionAvoidance",
     "JointLimits",
     "JointPosture",
+    "JointVelocityLimits",
     "Orientation",
     "Pose",
     "Position",

@@ -77,6 +77,10 @@ class TaskBase(ABC):
     #: with thresholds derived from the robot (:mod:`taskstack.singularity`). Frame tasks: on
     #: unless built with ``singular=False``.
     handles_singularities: bool = False
+    #: The task's coordinates are velocities (x = J q̇, its command an acceleration of them, as for
+    #: joint velocity limits) rather than positions (ẋ = J q̇): the conformance suite checks its
+    #: Jacobian against finite differences of its error in q̇ instead of q.
+    velocity_level: bool = False
 
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):

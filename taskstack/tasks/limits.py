@@ -1,10 +1,16 @@
-"""Joint-limit avoidance (spec §4–§5, the paper's (21)–(28)).
+"""Joint-limit avoidance (spec §4–§5, the paper's (21)–(28)), and joint velocity limits.
 
 Each joint has a buffer of width β inside its range. A joint in its buffer is a 1-D task
 ``x = q_i``, ``J = e_iᵀ``, activation ``h(q_i)`` (1 at the limit, 0 at the buffer's inner edge,
 C¹), commanded to the inner edge it entered through: ``f* = kp (q_edge − q_i) − kv q̇_i``. A joint
 outside its buffer has h = 0 and is exactly absent from the hierarchy. Put the group in a level above
 everything else. Error (logs): ``q_edge − q_i``, the edge being the inner edge of the nearer buffer.
+
+:class:`JointVelocityLimits` does the same for speeds: a joint whose |q̇_i| is in the buffer
+``[fraction · v_i, v_i]`` below its velocity limit v_i is a 1-D task ``J = e_iᵀ`` of activation
+``cosine_step((|q̇_i| − fraction · v_i) / ((1 − fraction) v_i))``, commanded back to the buffer's
+inner edge, ``f* = kd (sign(q̇_i) fraction · v_i − q̇_i)``. It keeps a task that drives the arm
+into a singular configuration from spinning its joints past their limits.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from taskstack.errors import ShapeError, TaskError, ValueRangeError
 from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 
-__all__ = ["JointLimits", "Limits", "per_joint"]
+__all__ = ["JointLimits", "JointVelocityLimits", "Limits", "per_joint"]
 
 #: The paper's buffer width, rad.
 DEFAULT_BUFFER = 0.15
@@ -50,19 +56,10 @@ class JointLimits(TaskGroup):
         kv: float = DEFAULT_KV,
         name: str | None = None,
     ) -> None:
-        if joints is not None and (
-            isinstance(joints, str)
-            or not isinstance(joints, Sequence)
-            or not all(isinstance(j, str) for j in joints)
-            or len(set(joints)) != len(joints)
-        ):
-            raise TaskError(
-                "joints must be a sequence of distinct joint names (or None: every joint), "
-                f"got {joints!r}"
-            )
+        joints = _joint_names(joints)
         super().__init__(name=name)
         self._lower_spec, self._upper_spec, self._buffer_spec = lower, upper, buffer
-        self.joints = None if joints is None else tuple(joints)
+        self.joints = joints
         self.kp = as_positive("kp", kp, allow_zero=True)
         self.kv = as_positive("kv", kv, allow_zero=True)
 
@@ -134,6 +131,107 @@ class JointLimits(TaskGroup):
             )
             for j, (name, row) in enumerate(zip(self._names, self._rows, strict=True))
         ]
+
+
+#: Where the velocity-limit buffer starts, as a fraction of each joint's velocity limit.
+DEFAULT_VELOCITY_FRACTION = 0.8
+
+
+class JointVelocityLimits(TaskGroup):
+    """One 1-D block per joint, active when |q̇_i| is within ``(1 − fraction)`` of its limit.
+    Put it in the top level (with :class:`JointLimits`).
+
+    Args:
+        limits: velocity limits, rad/s: None (the robot description's), a scalar, a sequence in
+            joint order, or a mapping joint name → value (others from the robot).
+        fraction: the buffer's inner edge as a fraction of the limit, in (0, 1).
+        joints: joints to guard (default every joint with a finite velocity limit).
+        kd: gain of the drive back to the buffer's edge, 1/s.
+    """
+
+    velocity_level = True
+
+    def __init__(
+        self,
+        *,
+        limits: Limits = None,
+        fraction: float = DEFAULT_VELOCITY_FRACTION,
+        joints: Sequence[str] | None = None,
+        kd: float = DEFAULT_KV,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(name=name)
+        self.joints = _joint_names(joints)
+        self._limits_spec = limits
+        self.fraction = as_positive("fraction", fraction)
+        if not self.fraction < 1.0:
+            raise ValueRangeError(f"fraction must be in (0, 1), got {fraction}")
+        self.kd = as_positive("kd", kd)
+
+    @classmethod
+    def example(cls, model: ModelInfo) -> TaskBase:
+        return cls()
+
+    def default_name(self) -> str:
+        return "velocity_limits"
+
+    def on_bind(self, model: ModelInfo) -> None:
+        n = model.nv
+        limits = per_joint("velocity limits", self._limits_spec, model, model.velocity_limit)
+        if self.joints is None:
+            names = [j for i, j in enumerate(model.joint_names) if np.isfinite(limits[i])]
+        else:
+            names = list(self.joints)
+        self._indices = np.array([model.joint_id(j) for j in names], dtype=int)
+        for i in self._indices:
+            if not (np.isfinite(limits[i]) and limits[i] > 0.0):
+                raise ValueRangeError(
+                    f"joint {model.joint_names[i]!r}: velocity limit must be finite and > 0 "
+                    f"rad/s, got {limits[i]}; give limits="
+                )
+        self._names = tuple(names)
+        self.limits = limits
+        self._v = limits[self._indices]
+        self._rows = [read_only(np.eye(n)[i : i + 1]) for i in self._indices]
+        self._zero = read_only(np.zeros(1))
+
+    def parts(self, state: DynamicsState, t: float) -> list[TaskPart]:
+        dq = state.dq[self._indices]
+        inner = self.fraction * self._v
+        s = np.clip((np.abs(dq) - inner) / (self._v - inner), 0.0, 1.0)
+        h = 0.5 - 0.5 * np.cos(np.pi * s)  # cosine_step, vectorised
+        edge = np.where(dq < 0.0, -inner, inner)
+        command = self.kd * (edge - dq)
+        error = edge - dq
+        return [
+            TaskPart(
+                name,
+                row,
+                self._zero,
+                command[j : j + 1],
+                float(h[j]),
+                error[j : j + 1],
+                dq[j : j + 1],
+                edge[j : j + 1],
+                ("rad/s",),
+            )
+            for j, (name, row) in enumerate(zip(self._names, self._rows, strict=True))
+        ]
+
+
+def _joint_names(joints: Sequence[str] | None) -> tuple[str, ...] | None:
+    """``joints`` checked: None, or a sequence of distinct joint names."""
+    if joints is not None and (
+        isinstance(joints, str)
+        or not isinstance(joints, Sequence)
+        or not all(isinstance(j, str) for j in joints)
+        or len(set(joints)) != len(joints)
+    ):
+        raise TaskError(
+            "joints must be a sequence of distinct joint names (or None: every joint), "
+            f"got {joints!r}"
+        )
+    return None if joints is None else tuple(joints)
 
 
 def per_joint(what: str, spec: Limits, model: ModelInfo, default: np.ndarray) -> np.ndarray:
