@@ -18,6 +18,7 @@ import numpy as np
 
 __all__ = [
     "cholesky_inverses",
+    "filter_silent",
     "filtered_children",
     "level_branches",
     "split_nodes",
@@ -44,6 +45,7 @@ def warm_up() -> None:
         np.zeros(1, dtype=np.int64), np.zeros((1, 2)), eye,
     )  # fmt: skip
     weighted_sigmas(eye, 0, 2, np.ones(2))
+    filter_silent(np.eye(2), np.ones(2), np.ones((1, 2)), eye, 0, 0.5, np.zeros(1))
 
 
 def _plain(array: np.ndarray) -> np.ndarray:
@@ -120,6 +122,101 @@ def _jacobi_eigenvalues(S: np.ndarray) -> np.ndarray:
     for i in range(m):
         values[i] = S[i, i]
     return np.sort(values)
+
+
+#: filter_silent counts a direction as dropped by both forms only this far below the rank
+#: threshold: near it the two forms' rank decisions may differ (the filtered one fades it out).
+SILENT_DROP_RATIO = 1e-3
+
+
+def filter_silent(
+    J: np.ndarray,
+    w: np.ndarray,
+    mask: np.ndarray,
+    P: np.ndarray,
+    all_on: int,
+    sigma_high: float,
+    threshold: np.ndarray,
+) -> np.ndarray | None:
+    """Whether a filtered level changes nothing in any branch: every eigenvalue of its weighted
+    Gram ``W M_b M_bᵀ W`` (M_b = J P_b over the rows on in ``mask`` (B or 1, m), whitened J (m, n),
+    weights w (m,), projectors P (B or 1, n, n)) is either ≥ ``sigma_high`` (the filter keeps it
+    whole) or ≤ SILENT_DROP_RATIO × the branch's rank ``threshold`` (B or 1,) (a direction the
+    levels above took: the truncated inverse certainly drops it too). Certified by a Cholesky
+    factor R (``1/‖R⁻¹‖_F² ≥ sigma_high``) where it suffices, else by the eigenvalues (Jacobi).
+    Returns the kept eigenvalues (ascending) of branch ``all_on`` when it holds, else None."""
+    ok, sigma, count = _filter_silent(
+        _plain(J),
+        _plain(w),
+        _plain(mask),
+        _plain(P),
+        int(all_on),
+        float(sigma_high),
+        _plain(threshold),
+    )
+    return sigma[:count] if ok else None
+
+
+@numba.njit(cache=True, nogil=True)
+def _filter_silent(
+    J: np.ndarray,
+    w: np.ndarray,
+    mask: np.ndarray,
+    P: np.ndarray,
+    all_on: int,
+    sigma_high: float,
+    threshold: np.ndarray,
+) -> tuple[bool, np.ndarray, int]:
+    m, n = J.shape
+    size = max(mask.shape[0], P.shape[0], threshold.shape[0])
+    sigma = np.zeros(m)
+    M = np.empty((m, n))
+    G = np.empty((m, m))
+    R = np.empty((m, m))
+    X = np.empty((m, m))
+    on = np.empty(m, dtype=np.int64)
+    count_all_on = 0
+    for b in range(size):
+        mb = mask[b if mask.shape[0] > 1 else 0]
+        Pb = P[b if P.shape[0] > 1 else 0]
+        tb = threshold[b if threshold.shape[0] > 1 else 0]
+        k = 0
+        for i in range(m):
+            if mb[i] != 0.0:
+                on[k] = i
+                k += 1
+        if k == 0:
+            continue
+        for a in range(k):
+            i = on[a]
+            for j in range(n):
+                total = 0.0
+                for c in range(n):
+                    total += J[i, c] * Pb[c, j]
+                M[a, j] = w[i] * total
+        for a in range(k):
+            for c in range(a + 1):
+                total = 0.0
+                for j in range(n):
+                    total += M[a, j] * M[c, j]
+                G[a, c] = total
+                G[c, a] = total
+        certified = _factor_inverse(G[:k, :k], R[:k, :k], X[:k, :k])
+        if certified:
+            certified = sigma_high * _lower_norm2(X[:k, :k]) <= 1.0
+        if not certified or b == all_on or size == 1:
+            values = _jacobi_eigenvalues(G[:k, :k].copy())
+            kept = 0
+            for a in range(k):
+                if values[a] > SILENT_DROP_RATIO * tb:
+                    if values[a] < sigma_high:
+                        return False, sigma, 0  # in the band, below it, or near the threshold
+                    if b == all_on or size == 1:
+                        sigma[kept] = values[a]
+                    kept += 1
+            if b == all_on or size == 1:
+                count_all_on = kept
+    return True, sigma, count_all_on
 
 
 def level_branches(

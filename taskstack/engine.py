@@ -1092,7 +1092,21 @@ class _Solver:
         """Solve one level in every branch, its rows on where ``mask`` (B, m) is 1 (None: every
         row); returns the all-on branch's (dim, rank, directions)."""
         n = self.mass.n
-        if rows.singular is not None:
+        silent: np.ndarray | None = None
+        if rows.singular is not None:  # no direction in or below the band: the filter is a no-op
+            m = rows.J.shape[0]
+            w = np.ones(m) if rows.weights is None else rows.weights
+            norms2 = rows.norms2 * w**2
+            silent = _kernels.filter_silent(
+                rows.J,
+                w,
+                np.ones((1, m)) if mask is None else mask,
+                np.eye(n)[None] if batch.P is None else batch.P,
+                batch.all_on,
+                rows.singular.sigma_high,
+                self.rank_rtol * (np.full(1, norms2.sum()) if mask is None else mask @ norms2),
+            )
+        if rows.singular is not None and silent is None:
             J, m, size = rows.J, rows.J.shape[0], batch.size
             M = np.broadcast_to(J, (size, m, n)) if batch.P is None else np.matmul(J, batch.P)
             d = rows.f - batch.u @ J.T  # (B, m)
@@ -1123,7 +1137,10 @@ class _Solver:
         )
         batch.free = batch.free - rank
         a = batch.all_on
-        return int(m_on[a]), int(rank[a]), ()
+        directions = (
+            () if silent is None else tuple(zip(silent.tolist(), [1.0] * len(silent), strict=True))
+        )
+        return int(m_on[a]), int(rank[a]), directions
 
     def _filtered(
         self,
@@ -1138,8 +1155,16 @@ class _Solver:
         """A level with a SingularFilter: every direction of M A⁻¹ Mᵀ a sub-task of activation h(σ);
         each branch splits over its fading directions (ragged: branches differ in their count)."""
         n = self.mass.n
-        G = M @ M.transpose(0, 2, 1)
-        sigmas, Us = np.linalg.eigh(G)
+        live = np.flatnonzero(batch.free > 0)  # branches with a degree of freedom left
+        if len(live) == len(batch.free):
+            sigmas, Us = np.linalg.eigh(M @ M.transpose(0, 2, 1))
+        else:  # the others have M = 0: no direction
+            m = M.shape[1]
+            sigmas = np.zeros((len(batch.free), m))
+            Us = np.broadcast_to(np.eye(m), (len(batch.free), m, m)).copy()
+            if len(live):
+                M_live = M[live]
+                sigmas[live], Us[live] = np.linalg.eigh(M_live @ M_live.transpose(0, 2, 1))
         kept_all = sigmas > threshold[:, None]
         h_all = np.where(kept_all, singular.activation(sigmas), 0.0)
         fading_any = ((h_all > 0.0) & (h_all < 1.0)).any(axis=1)  # (B,)

@@ -69,8 +69,9 @@ def row_scale(
     """
     if not isinstance(task, Task):
         raise TaskError(
-            f"task {task.name!r} ({type(task).__name__}) asks for the automatic singular filter, "
-            "which only a single-block Task can have; give its level an explicit "
+            f"task {task.name!r} ({type(task).__name__}) is in a level filtered automatically "
+            "(a frame task of it handles its singular directions), where only a single-block "
+            "Task can be weighed; put it in a level of its own, or give the level an explicit "
             "SingularFilter or singular=None"
         )
     model = dynamics.model

@@ -147,3 +147,32 @@ def test_weighted_sigmas_match_numpy():
         expected = np.linalg.eigvalsh((w[:, None] * block) @ (w[:, None] * block).T)
         got = _kernels.weighted_sigmas(L_inv, start, stop, w)[0]
         np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-12 * expected.max())
+
+
+def test_filter_silent_certifies_every_branch_or_none():
+    """filter_silent: the on rows' weighted projected Gram has every eigenvalue ≥ sigma_high in
+    every branch (then the all-on branch's eigenvalues), else None."""
+    rng = np.random.default_rng(2)
+    n, m = 6, 3
+    J = rng.normal(size=(m, n))
+    w = np.array([1.0, 2.0, 0.5])
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    P = np.stack([np.eye(n), Q[:, :5] @ Q[:, :5].T])  # two branches: free, and one DOF taken
+    mask = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0]])
+    grams = []
+    for b in range(2):
+        on = mask[b] > 0
+        M = (w[:, None] * J)[on] @ P[b]
+        grams.append(np.linalg.eigvalsh(M @ M.T))
+    smallest = min(g[0] for g in grams)
+    none = np.zeros(1)
+    got = _kernels.filter_silent(J, w, mask, P, 1, 0.5 * smallest / m, none)  # certified
+    np.testing.assert_allclose(got, grams[1], rtol=1e-10)
+    assert _kernels.filter_silent(J, w, mask, P, 0, 1.01 * smallest, none) is None  # one below
+    # a direction at or below the rank threshold is dropped by both forms: still silent
+    P0 = np.stack([np.eye(n) - np.outer(J[0], J[0]) / (J[0] @ J[0])])  # row 0 taken above
+    got = _kernels.filter_silent(J, w, np.ones((1, m)), P0, 0, 1e-3, np.full(1, 1e-6))
+    M = (w[:, None] * J) @ P0[0]
+    expected = np.linalg.eigvalsh(M @ M.T)
+    np.testing.assert_allclose(got, expected[1:], rtol=1e-9)  # the zero one left out
+    assert _kernels.filter_silent(J, w, np.ones((1, m)), P0, 0, 1e-3, np.full(1, -1.0)) is None

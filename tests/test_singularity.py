@@ -140,8 +140,10 @@ def test_row_scale_refuses_what_it_cannot_weigh():
     Stack([Level([fixed]), Level([limits])]).bind(dynamics.model)
     with pytest.raises(TaskError, match="zero Jacobian at every sampled configuration"):
         row_scale(dynamics, fixed)
-    with pytest.raises(TaskError, match="only a single-block Task"):
+    with pytest.raises(TaskError, match="only a single-block Task can be weighed"):
         row_scale(dynamics, limits)
+    with pytest.raises(TaskError, match=r"'joint_limits' .* is in a level filtered automatically"):
+        Controller(robot, Stack([Level([JointLimits(), Pose("tool0")]), Level([JointPosture()])]))
 
 
 def test_which_levels_are_filtered():
