@@ -226,6 +226,8 @@ class FilteredLevel(Sequence):
         """The weights of the blocks ``indices``' rows, concatenated; None if unweighted."""
         if self.weights is None or not indices:
             return None
+        if len(indices) == 1:
+            return self.weights[indices[0]]
         return np.concatenate([self.weights[i] for i in indices])
 
     def __getitem__(self, index: int) -> Block:  # type: ignore[override]
@@ -1034,7 +1036,8 @@ class _Solver:
             m = span.stop - span.start
             w = np.ones(m) if rows.weights is None else rows.weights
             sigma = _kernels.weighted_sigmas(L_inv, span.start, span.stop, w)  # (B, m) ascending
-            if not np.all(sigma[:, 0] >= rows.singular.sigma_high):
+            high = rows.singular.sigma_high
+            if (sigma[0, 0] < high) if len(sigma) == 1 else not np.all(sigma[:, 0] >= high):
                 return None
             silent[k] = tuple(zip(sigma[0].tolist(), [1.0] * m, strict=True))  # leaf 0: all on
         return silent
