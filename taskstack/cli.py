@@ -1,6 +1,6 @@
 """Command line.
 
-taskstack run SCENARIO [--sim mujoco|pybullet|integrator] [--robot NAME] [--out DIR]
+taskstack run SCENARIO [--sim mujoco|pybullet|integrator] [--robot NAME|PATH [--tool FRAME]] [--out DIR]
 taskstack list
 """
 
@@ -34,14 +34,16 @@ def _run(args: argparse.Namespace) -> int:
             shown[0] = fraction
             print(f"  {args.scenario}: {100 * fraction:5.1f} %", file=sys.stderr, flush=True)
 
-    out = None
-    if args.out is not None:
-        robot = args.robot or registry().scenarios.get_obj(args.scenario).robot
-        out = args.out / f"{args.scenario}-{robot}-{args.sim}"
+    from taskstack.robots import load
+
+    robot = load(
+        args.robot or registry().scenarios.get_obj(args.scenario).robot, tool_frame=args.tool
+    )
+    out = None if args.out is None else args.out / f"{args.scenario}-{robot.name}-{args.sim}"
     result = run_scenario(
         args.scenario,
         simulator=args.sim,
-        robot=args.robot,
+        robot=robot,
         dynamics=args.dynamics,
         duration=args.duration,
         out=out,
@@ -97,7 +99,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = commands.add_parser("run", help="run a scenario in closed loop, write its log and plots")
     run.add_argument("scenario", help="scenario name (see taskstack list)")
     run.add_argument("--sim", default="mujoco", help="simulator name (default mujoco)")
-    run.add_argument("--robot", default=None, help="robot name (default: the scenario's)")
+    run.add_argument(
+        "--robot",
+        default=None,
+        help="robot name, or the path of a URDF file (default: the scenario's robot)",
+    )
+    run.add_argument(
+        "--tool", default=None, help="the robot's tool frame (default: the robot's, or the last)"
+    )
     run.add_argument("--dynamics", default="pinocchio", help="controller dynamics backend")
     run.add_argument("--duration", type=float, default=None, help="seconds (default: scenario's)")
     run.add_argument(

@@ -1,21 +1,25 @@
-"""Robot descriptions, loadable by name: ``taskstack.robots.load("arm6")``.
+"""Robot descriptions, loadable by name or path: ``taskstack.robots.load("arm6")``,
+``load("path/to/arm.urdf", tool_frame="tool0")``.
 
 Robots are registered by plugins (the shipped ones by ``robots/taskstack_robots``) through the
-``taskstack_register_robots`` hook. A description is only data: where the URDF is and a few facts a
-scenario wants (the tool frame, a home configuration); dynamics backends and simulators build their
-own models from it.
+``taskstack_register_robots`` hook; any fixed-base arm's URDF can also be loaded by path. A
+description is only data: where the URDF is and a few facts a scenario wants (the tool frame, a
+home configuration); dynamics backends and simulators build their own models from it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from taskstack.errors import TaskError
+from taskstack.errors import TaskError, UnknownNameError
 
-__all__ = ["RobotDescription", "load", "names"]
+__all__ = ["RobotDescription", "from_urdf", "load", "names"]
 
 
 @dataclass(frozen=True)
@@ -48,11 +52,130 @@ class RobotDescription:
         object.__setattr__(self, "home_q", home)
 
 
-def load(name: str) -> RobotDescription:
-    """The registered robot ``name``; UnknownNameError lists the registered robots."""
+#: File suffixes read as robot descriptions by :func:`load`.
+URDF_SUFFIXES = (".urdf",)
+MJCF_SUFFIXES = (".xml", ".mjcf")
+
+
+def load(
+    robot: str | os.PathLike[str] | RobotDescription,
+    *,
+    tool_frame: str | None = None,
+    home_q: Sequence[float] | np.ndarray | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] | None = None,
+) -> RobotDescription:
+    """A robot description: a registered robot's name, the path of a URDF file, or a
+    RobotDescription (returned as is, but for the overrides).
+
+    Args:
+        robot: ``"panda"``, ``"path/to/arm.urdf"``, or a RobotDescription.
+        tool_frame: the end-effector frame; default the registered robot's, or for a file the
+            deepest link reached from the last movable joint through fixed joints.
+        home_q: a configuration (n,), rad; default the registered robot's, or for a file the
+            neutral configuration (0) clipped into the joint limits.
+        package_dirs: directories against which ``package://`` mesh URIs resolve; default for a
+            file: its folder and every folder above it (ROS's layout, ``<pkg>/urdf/arm.urdf``).
+
+    Raises UnknownNameError (listing the registered robots) for a name that is neither registered
+    nor a file, TaskError for a file taskstack cannot read (naming the file and the fault).
+    """
     from taskstack.plugins import registry
 
-    return registry().robots.get_obj(name)
+    if isinstance(robot, RobotDescription):
+        description = robot
+    elif isinstance(robot, str) and robot in registry().robots:
+        description = registry().robots.get_obj(robot)
+    elif isinstance(robot, (str, os.PathLike)) and (
+        Path(robot).suffix.lower() in URDF_SUFFIXES + MJCF_SUFFIXES or Path(robot).exists()
+    ):
+        return from_urdf(robot, tool_frame=tool_frame, home_q=home_q, package_dirs=package_dirs)
+    elif isinstance(robot, str):
+        raise UnknownNameError(
+            "robot", robot, names(), hint="or give the path of a URDF file (robot.urdf)"
+        )
+    else:
+        raise TaskError(
+            f"a robot is a registered name, a path to a URDF file or a RobotDescription, "
+            f"got {robot!r}"
+        )
+    changes: dict[str, object] = {}
+    if tool_frame is not None:
+        changes["tool_frame"] = tool_frame
+    if home_q is not None:
+        changes["home_q"] = home_q
+    if package_dirs is not None:
+        changes["package_dirs"] = tuple(Path(d) for d in package_dirs)
+    return dataclasses.replace(description, **changes) if changes else description
+
+
+def from_urdf(
+    path: str | os.PathLike[str],
+    *,
+    name: str | None = None,
+    tool_frame: str | None = None,
+    home_q: Sequence[float] | np.ndarray | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] | None = None,
+) -> RobotDescription:
+    """The description of the fixed-base arm in the URDF file ``path``, with the defaults of
+    :func:`load` (``name``: the URDF's ``<robot name>``)."""
+    from taskstack.urdf import read_urdf
+
+    file = Path(path)
+    if file.suffix.lower() in MJCF_SUFFIXES:
+        raise TaskError(
+            f"{file}: MJCF robots are not supported yet (every backend reads the robot's URDF); "
+            "give the robot's URDF"
+        )
+    if not file.is_file():
+        raise TaskError(f"robot file {file} does not exist (or is not a file)")
+    file = file.resolve()
+    label = f"robot file {file.name!r}"
+    tree = read_urdf(file, label)
+    if not tree.movable:
+        raise TaskError(f"{file}: the robot has no movable joint; taskstack drives arms")
+    frames = tuple(tree.frames())
+    if tool_frame is None:
+        tool_frame = _last_frame(tree)
+    elif tool_frame not in frames:
+        raise UnknownNameError("tool frame", tool_frame, frames)
+    if home_q is None:
+        lower = np.array([j.lower for j in tree.movable])
+        upper = np.array([j.upper for j in tree.movable])
+        middle = np.where(np.isfinite(lower + upper), 0.5 * (lower + upper), 0.0)
+        home = np.where((lower <= 0.0) & (upper >= 0.0), 0.0, middle)
+    else:
+        home = np.array(home_q, dtype=float)
+        if home.shape != (len(tree.movable),):
+            raise TaskError(
+                f"home_q must have shape ({len(tree.movable)},) for the joints "
+                f"{list(tree.joint_names)} of {file.name}, got {home.shape}"
+            )
+    dirs = tuple(file.parents) if package_dirs is None else tuple(Path(d) for d in package_dirs)
+    return RobotDescription(
+        name=name or tree.name or file.stem,
+        urdf_path=file,
+        tool_frame=tool_frame,
+        home_q=home,
+        package_dirs=dirs,
+        summary=f"{tree.name or file.stem} from {file}",
+    )
+
+
+def _last_frame(tree: object) -> str:
+    """The deepest link reached from the child of the last movable joint through fixed joints
+    (the last of them in depth-first order when several are as deep)."""
+    children: dict[str, list[str]] = {}
+    for joint in tree.joints:  # type: ignore[attr-defined]
+        if joint.type == "fixed":
+            children.setdefault(joint.parent, []).append(joint.child)
+    best, best_depth = tree.movable[-1].child, 0  # type: ignore[attr-defined]
+    stack = [(best, 0)]
+    while stack:
+        link, depth = stack.pop(0)
+        if depth >= best_depth:
+            best, best_depth = link, depth
+        stack.extend((child, depth + 1) for child in children.get(link, ()))
+    return best
 
 
 def names() -> list[str]:

@@ -111,3 +111,16 @@ def test_faults_and_torque_limits_from_the_command_line(capsys):
     assert "ticks over a limit" in out and "pose_step on robot arm6" in out
     assert main(["run", "pose_step", "--sim", "integrator", "--quiet", "--drop", "1.5"]) == 2
     assert "drop must be a probability in [0, 1), got 1.5" in capsys.readouterr().err
+
+
+def test_run_takes_a_urdf_path_and_a_tool_frame(tmp_path, capsys):
+    from taskstack_robots.example_robot_data import example_robot_data_dir
+
+    urdf = example_robot_data_dir() / "ur_description" / "urdf" / "ur3_robot.urdf"
+    args = ["run", "pose_step", "--robot", str(urdf), "--tool", "wrist_3_link", "--sim",
+            "integrator", "--duration", "0.1", "--out", str(tmp_path), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    metrics = json.loads((tmp_path / "pose_step-ur3-integrator" / "metrics.json").read_text())
+    assert metrics["robot"] == "ur3" and "pose:wrist_3_link" in metrics["tasks"]
+    assert main(["run", "pose_step", "--robot", "no-such-arm", "--quiet"]) == 2
+    assert "or give the path of a URDF file" in capsys.readouterr().err

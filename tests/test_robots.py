@@ -405,3 +405,72 @@ def test_older_versions_are_kept(tmp_path, monkeypatch):
     monkeypatch.setattr(erd, "CODE_VERSION", "another preparation")
     new = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
     assert new != old and old.is_file() and new.is_file()
+
+
+# -- robots the project does not ship, by path -----------------------------------------------------
+
+
+def _foreign_urdfs() -> dict[str, Path]:
+    """Arms the project does not ship: from example-robot-data and PyBullet's own data."""
+    import pybullet_data
+
+    data = erd.example_robot_data_dir()
+    return {
+        "ur3": data / "ur_description" / "urdf" / "ur3_robot.urdf",
+        "ur10": data / "ur_description" / "urdf" / "ur10_robot.urdf",
+        "franka_panda": Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf",
+    }
+
+
+def test_load_a_urdf_by_path_with_defaults_and_overrides():
+    path = _foreign_urdfs()["ur10"]
+    robot = robots.load(path)
+    assert robot.name == "ur10" and robot.urdf_path == path.resolve()
+    assert robot.tool_frame == "tool0"  # the deepest link after the last movable joint
+    np.testing.assert_array_equal(robot.home_q, np.zeros(6))  # neutral, inside the limits
+    assert path.parent in robot.package_dirs  # package:// meshes resolve from its folders
+    assert robots.load(str(path), tool_frame="wrist_3_link").tool_frame == "wrist_3_link"
+    moved = robots.load(robot, home_q=np.full(6, 0.1))  # a description, with an override
+    assert moved.home_q[0] == 0.1 and moved.tool_frame == "tool0"
+    with pytest.raises(UnknownNameError, match=r"unknown tool frame 'flange'.*'tool0'"):
+        robots.load(path, tool_frame="flange")
+    with pytest.raises(TaskError, match=r"home_q must have shape \(6,\)"):
+        robots.load(path, home_q=[0.0] * 5)
+    with pytest.raises(UnknownNameError, match="or give the path of a URDF file"):
+        robots.load("ur10")
+    with pytest.raises(TaskError, match="does not exist"):
+        robots.load("no/such/arm.urdf")
+    with pytest.raises(TaskError, match="MJCF robots are not supported yet"):
+        robots.load(path.with_suffix(".xml"))
+
+
+def test_a_neutral_configuration_outside_the_limits_is_replaced_by_the_middle(tmp_path):
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(
+        """<robot name="one">
+  <link name="base"/>
+  <link name="arm"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="0.5" upper="1.5" effort="10" velocity="2"/></joint>
+</robot>"""
+    )
+    robot = robots.load(urdf)
+    assert robot.name == "one" and robot.tool_frame == "arm" and robot.home_q.tolist() == [1.0]
+
+
+@pytest.mark.parametrize("name", ["ur3", "franka_panda"])
+@pytest.mark.parametrize("scenario", ["pose_step", "ramped_lock"])
+def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
+    """pose_step and ramped_lock on an arm given by path: MuJoCo and PyBullet follow the embedded
+    integrator's trajectory to 1e-8 rad."""
+    from taskstack.scenarios import run_scenario
+
+    robot = robots.load(_foreign_urdfs()[name])
+    runs = {
+        sim: run_scenario(scenario, simulator=sim, robot=robot, duration=1.0).log.q
+        for sim in ("integrator", "mujoco", "pybullet")
+    }
+    assert np.abs(runs["integrator"] - robot.home_q).max() > 1e-4  # it moved
+    for sim in ("mujoco", "pybullet"):
+        assert np.abs(runs[sim] - runs["integrator"]).max() < 1e-8, sim

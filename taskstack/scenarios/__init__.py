@@ -11,6 +11,7 @@ Scenarios register through the ``taskstack_register_scenarios`` hook, so a plugi
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,7 +103,7 @@ def run_scenario(
     scenario: Scenario | str,
     *,
     simulator: str = DEFAULT_SIMULATOR,
-    robot: str | None = None,
+    robot: str | os.PathLike[str] | RobotDescription | None = None,
     dynamics: str = "pinocchio",
     duration: float | None = None,
     out: str | Path | None = None,
@@ -116,7 +117,8 @@ def run_scenario(
     """Run ``scenario`` (a Scenario or a registered name) on ``simulator``.
 
     Args:
-        robot: robot name, default the scenario's.
+        robot: a registered robot's name, the path of a URDF file or a RobotDescription
+            (:func:`taskstack.robots.load`); default the scenario's robot.
         dynamics: dynamics backend of the controller.
         duration: s, default the scenario's.
         out: directory for ``log.npz``, ``log.csv``, ``metrics.json`` and (with ``plots``) the
@@ -135,7 +137,7 @@ def run_scenario(
     )
     if not isinstance(spec, Scenario):
         raise TaskError(f"a scenario must be a Scenario or a registered name, got {scenario!r}")
-    description = load_robot(robot or spec.robot)
+    description = load_robot(spec.robot if robot is None else robot)
     controller_dynamics = registry().dynamics.get_obj(dynamics)(description)
     q0 = np.array(
         description.home_q if spec.start is None else spec.start(description), dtype=float
