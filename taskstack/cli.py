@@ -1,6 +1,7 @@
 """Command line.
 
 taskstack run SCENARIO [--sim mujoco|pybullet|integrator] [--robot NAME|PATH [--tool FRAME]] [--out DIR]
+taskstack check ROBOT [--sim NAME ...] [--states N]
 taskstack list
 """
 
@@ -75,6 +76,14 @@ def _faults(args: argparse.Namespace) -> object:
     return faults if faults != Faults(seed=args.seed) else None
 
 
+def _check(args: argparse.Namespace) -> int:
+    from taskstack.check import check_robot
+
+    report = check_robot(args.robot, simulators=args.sim or None, states=args.states)
+    print(report.table())
+    return 0 if report.passed else 1
+
+
 def _list(args: argparse.Namespace) -> int:
     from taskstack.plugins import registry
 
@@ -134,6 +143,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     faults.add_argument("--drop", type=float, default=0.0, help="probability of a dropped tick")
     faults.add_argument("--seed", type=int, default=0, help="seed of the faults' draws")
     run.set_defaults(handler=_run)
+    check = commands.add_parser(
+        "check", help="does every simulator simulate the controller's model of a robot?"
+    )
+    check.add_argument("robot", help="robot name, or the path of a URDF file")
+    check.add_argument(
+        "--sim", action="append", default=[], help="a simulator to check (default: every one)"
+    )
+    check.add_argument("--states", type=int, default=5, help="random states (default 5)")
+    check.set_defaults(handler=_check)
     listing = commands.add_parser("list", help="list what is registered, and the plugins")
     listing.set_defaults(handler=_list)
     args = parser.parse_args(argv)

@@ -419,6 +419,8 @@ def _foreign_urdfs() -> dict[str, Path]:
         "ur3": data / "ur_description" / "urdf" / "ur3_robot.urdf",
         "ur10": data / "ur_description" / "urdf" / "ur10_robot.urdf",
         "franka_panda": Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf",
+        "kuka_iiwa": Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf",
+        "z1": data / "z1_description" / "urdf" / "z1.urdf",  # damping and friction in the URDF
     }
 
 
@@ -459,14 +461,16 @@ def test_a_neutral_configuration_outside_the_limits_is_replaced_by_the_middle(tm
     assert robot.name == "one" and robot.tool_frame == "arm" and robot.home_q.tolist() == [1.0]
 
 
-@pytest.mark.parametrize("name", ["ur3", "franka_panda"])
+@pytest.mark.parametrize("name", ["ur3", "franka_panda", "kuka_iiwa", "z1"])
 @pytest.mark.parametrize("scenario", ["pose_step", "ramped_lock"])
 def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
     """pose_step and ramped_lock on an arm given by path: MuJoCo and PyBullet follow the embedded
     integrator's trajectory to 1e-8 rad."""
     from taskstack.scenarios import run_scenario
 
-    robot = robots.load(_foreign_urdfs()[name])
+    # iiwa's neutral configuration points the arm straight up: singular, the path cannot start
+    home = {"kuka_iiwa": [0.0, 0.4, 0.0, -1.2, 0.0, 0.6, 0.0]}.get(name)
+    robot = robots.load(_foreign_urdfs()[name], home_q=home)
     runs = {
         sim: run_scenario(scenario, simulator=sim, robot=robot, duration=1.0).log.q
         for sim in ("integrator", "mujoco", "pybullet")

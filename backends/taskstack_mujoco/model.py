@@ -29,6 +29,7 @@ equals ``PinocchioDynamics(robot).model.joint_names`` for every registered robot
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -146,11 +147,14 @@ class JointMap:
         names: joint names in the order of q, (n,).
         qpos: index into ``MjData.qpos`` per joint, (n,).
         dof: index into ``MjData.qvel``, ``qfrc_*`` and Jacobian columns per joint, (n,).
+        changes: what :func:`build_model` changed on the joints to match the controller's model
+            (a URDF's damping, armature or friction loss set to 0), one line each.
     """
 
     names: tuple[str, ...]
     qpos: np.ndarray
     dof: np.ndarray
+    changes: tuple[str, ...] = ()
 
 
 def build_model(
@@ -174,15 +178,23 @@ def build_model(
         model = mj.MjModel.from_xml_string(text)
     except ValueError as exc:
         raise TaskError(f"{label}: MuJoCo could not compile {path}: {exc}") from None
-    model.dof_damping[:] = 0.0
-    model.dof_armature[:] = 0.0
-    model.dof_frictionloss[:] = 0.0
+    changes = []
+    for what, values in (
+        ("damping", model.dof_damping),
+        ("armature", model.dof_armature),
+        ("friction loss", model.dof_frictionloss),
+    ):
+        for dof in np.flatnonzero(values):
+            joint = mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[dof]))
+            changes.append(f"joint {joint!r}: {what} {float(values[dof]):g} set to 0")
+        values[:] = 0.0
     model.opt.timestep = dt
     model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
     model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_EQUALITY)
     if not joint_limits:
         model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
-    return model, tree, _joint_map(mj, model, tree, label)
+    joints = _joint_map(mj, model, tree, label)
+    return model, tree, dataclasses.replace(joints, changes=tuple(changes))
 
 
 def model_info(robot: RobotDescription, tree: UrdfTree) -> ModelInfo:

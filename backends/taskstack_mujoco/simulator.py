@@ -58,6 +58,8 @@ class MujocoSimulator:
     ) -> None:
         self._mj = load_mujoco()
         self._model, _, self._joints = build_model(robot, dt, joint_limits=joint_limits)
+        #: What the set-up changed in the robot's model to make it the controller's, one line each.
+        self.normalisation: tuple[str, ...] = self._joints.changes
         self._data = self._mj.MjData(self._model)
         self._scratch = self._mj.MjData(self._model)  # for dynamics_terms: the state stays intact
         self._model.opt.disableflags |= int(self._mj.mjtDisableBit.mjDSBL_AUTORESET)

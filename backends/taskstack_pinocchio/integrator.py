@@ -25,6 +25,8 @@ class EulerIntegrator:
         self._data = self._model.createData()
         self._dt = as_positive("dt", dt)
         self._joint_names = tuple(self._model.names[j] for j in range(1, self._model.njoints))
+        #: What the set-up changed in the robot's model: nothing (it is the controller's model).
+        self.normalisation: tuple[str, ...] = ()
         self.reset(np.array(robot.home_q, dtype=float))
 
     @property

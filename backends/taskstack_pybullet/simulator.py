@@ -128,15 +128,18 @@ class PybulletSimulator:
                 "must be paths PyBullet resolves (absolute, or relative to the URDF)"
             ) from None
         for link in range(_BASE_LINK, client.getNumJoints(body)):
-            client.changeDynamics(
-                body,
-                link,
-                linearDamping=0.0,
-                angularDamping=0.0,
-                jointDamping=0.0,
-                activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
-            )
-        self._zero_links_without_inertial(body, tree)
+            for setting in (  # one call each (see the module docstring)
+                {"linearDamping": 0.0},
+                {"angularDamping": 0.0},
+                {"jointDamping": 0.0},
+                {"activationState": pb.ACTIVATION_STATE_DISABLE_SLEEPING},
+            ):
+                client.changeDynamics(body, link, **setting)
+        self.normalisation = (
+            "every link: Bullet's default linear and angular damping (0.04) and joint damping "
+            "set to 0",
+            *self._zero_links_without_inertial(body, tree),
+        )
         # calculateInverseDynamics takes the base's frame (in Bullet, the URDF <inertial> frame of the
         # base link) to be the world frame (btMultiBodyTreeCreator sets it to identity), so it must
         # be given gravity in that frame; with the world's gravity, a base with a rotated inertial
@@ -147,8 +150,10 @@ class PybulletSimulator:
         self._gravity_in_base = tuple(float(x) for x in world_to_base @ np.array(GRAVITY))
         return body
 
-    def _zero_links_without_inertial(self, body: int, tree: UrdfTree) -> None:
-        """Mass 0 and zero inertia for the links the URDF gives no ``<inertial>`` (Bullet: 1 kg)."""
+    def _zero_links_without_inertial(self, body: int, tree: UrdfTree) -> list[str]:
+        """Mass 0 and zero inertia for the links the URDF gives no ``<inertial>`` (Bullet: 1 kg);
+        one line per link changed."""
+        changes = []
         client = self._client
         index = {client.getBodyInfo(body)[_BODY_BASE_NAME].decode(): _BASE_LINK}
         for joint in range(client.getNumJoints(body)):
@@ -163,6 +168,8 @@ class PybulletSimulator:
                 )
             client.changeDynamics(body, index[link.name], mass=0.0)
             client.changeDynamics(body, index[link.name], localInertiaDiagonal=[0.0] * 3)
+            changes.append(f"link {link.name!r}: no <inertial>, Bullet's 1 kg set to 0")
+        return changes
 
     def _remove_joint_limits(self) -> None:
         """No limit impulses and no joint-speed clamp (each setting in a call of its own)."""

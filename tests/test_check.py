@@ -1,0 +1,58 @@
+"""taskstack.check: every simulator against the controller's model, on every shipped robot and on
+arms given by path; the CLI's ``taskstack check``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from taskstack.check import check_robot
+from taskstack.cli import main
+from taskstack.robots import names
+from taskstack_robots.example_robot_data import example_robot_data_dir
+
+
+@pytest.mark.parametrize("robot", names())
+def test_every_simulator_simulates_every_shipped_robot(robot):
+    report = check_robot(robot, states=3)
+    assert report.passed, report.table()
+    assert {s.simulator for s in report.simulators} >= {"integrator", "mujoco", "pybullet"}
+    for row in report.simulators:
+        assert row.error is None and row.mass_error < 1e-12 and row.step_error < 1e-11
+
+
+def _z1() -> Path:
+    return example_robot_data_dir() / "z1_description" / "urdf" / "z1.urdf"
+
+
+def test_a_urdf_with_damping_and_friction_is_normalised_and_reported():
+    """The Unitree Z1's URDF gives every joint damping and friction: each simulator zeroes them
+    (MuJoCo says which, per joint) and steps the controller's model — before PyBullet took its
+    damping settings one call at a time, it kept the URDF's damping (a step 6 rad off)."""
+    report = check_robot(_z1(), states=3)
+    assert report.passed, report.table()
+    mujoco = next(s for s in report.simulators if s.simulator == "mujoco")
+    assert "joint 'joint2': damping 2 set to 0" in mujoco.normalisation
+    assert "joint 'joint1': friction loss 1 set to 0" in mujoco.normalisation
+    pybullet = next(s for s in report.simulators if s.simulator == "pybullet")
+    assert pybullet.step_error < 1e-10
+    assert any("no <inertial>" in line for line in pybullet.normalisation)
+
+
+def test_failures_are_reported_not_raised():
+    report = check_robot("arm6", states=2, step_atol=0.0)  # MuJoCo's step is 1e-13 off
+    assert not report.passed
+    mujoco = next(s for s in report.simulators if s.simulator == "mujoco")
+    assert not mujoco.passed and 0.0 < mujoco.step_error < 1e-11
+    assert "FAIL" in report.table() and report.table().endswith("FAILED")
+    unknown = check_robot("arm6", simulators=["integrator"], states=1)
+    assert unknown.passed and len(unknown.simulators) == 1
+
+
+def test_the_check_command(capsys):
+    assert main(["check", "arm6", "--sim", "integrator", "--sim", "pybullet", "--states", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "pybullet" in out and "passed" in out and "mujoco" not in out
+    assert main(["check", str(_z1()), "--sim", "mujoco", "--states", "1"]) == 0
+    assert "damping 2 set to 0" in capsys.readouterr().out
