@@ -141,7 +141,10 @@ def from_urdf(
     if home_q is None:
         lower = np.array([j.lower for j in tree.movable])
         upper = np.array([j.upper for j in tree.movable])
-        middle = np.where(np.isfinite(lower + upper), 0.5 * (lower + upper), 0.0)
+        bounded = np.isfinite(lower) & np.isfinite(upper)
+        middle = np.where(
+            bounded, 0.5 * (np.where(bounded, lower, 0) + np.where(bounded, upper, 0)), 0.0
+        )
         home = np.where((lower <= 0.0) & (upper >= 0.0), 0.0, middle)
     else:
         home = np.array(home_q, dtype=float)

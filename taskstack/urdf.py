@@ -42,14 +42,14 @@ __all__ = [
     "resolve_mesh",
 ]
 
-#: The movable joint types taskstack supports: one degree of freedom, one entry of q.
-MOVABLE_TYPES = ("revolute", "prismatic")
+#: The movable joint types taskstack supports: one degree of freedom, one entry of q (a continuous
+#: joint's angle, unbounded; Pinocchio's (cos, sin) stays inside its backend).
+MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 #: Every joint type of the URDF specification.
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
-#: Valid URDF joint types that taskstack does not support: Pinocchio (whose model fixes the layout
-#: of q) gives a continuous joint two position coordinates (cos, sin), floating and planar joints
-#: several degrees of freedom.
-UNSUPPORTED_TYPES = ("continuous", "floating", "planar")
+#: Valid URDF joint types that taskstack does not support: floating and planar joints have several
+#: degrees of freedom (taskstack drives fixed-base arms).
+UNSUPPORTED_TYPES = ("floating", "planar")
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class UrdfJoint:
 
     @property
     def movable(self) -> bool:
-        """Whether the joint has one degree of freedom (revolute or prismatic)."""
+        """Whether the joint has one degree of freedom (revolute, continuous or prismatic)."""
         return self.type in MOVABLE_TYPES
 
 
@@ -239,9 +239,8 @@ def parse_urdf(text: str, path: Path, label: str = "") -> UrdfTree:
     if unsupported:
         raise TaskError(
             f"{where}: taskstack supports fixed-base arms with one-DOF joints "
-            f"({', '.join(MOVABLE_TYPES)}) and fixed joints, one entry of q per movable joint "
-            "(Pinocchio gives a continuous joint two, cos and sin: make it revolute, whose limits "
-            f"may be ±1e300); unsupported joints: {', '.join(unsupported)}"
+            f"({', '.join(MOVABLE_TYPES)}) and fixed joints, one entry of q per movable joint; "
+            f"unsupported joints: {', '.join(unsupported)}"
         )
     movable = tuple(j for j in order_joints if j.movable)
     _check_every_joint_moves_mass(movable, children, links, where)
@@ -340,8 +339,9 @@ def _parse_joint(element: ET.Element, links: dict[str, UrdfLink], where: str) ->
     if kind in MOVABLE_TYPES and limit is not None:
         effort = _limit_value(limit, "effort", math.inf, name, where)
         velocity = _limit_value(limit, "velocity", math.inf, name, where)
-        lower = _limit_value(limit, "lower", 0.0, name, where)  # urdfdom's defaults: 0
-        upper = _limit_value(limit, "upper", 0.0, name, where)
+        if kind != "continuous":  # a continuous joint has no position limits
+            lower = _limit_value(limit, "lower", 0.0, name, where)  # urdfdom's defaults: 0
+            upper = _limit_value(limit, "upper", 0.0, name, where)
     return UrdfJoint(name, kind, parent, child, axis, lower, upper, effort, velocity)
 
 

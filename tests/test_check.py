@@ -56,3 +56,13 @@ def test_the_check_command(capsys):
     assert "pybullet" in out and "passed" in out and "mujoco" not in out
     assert main(["check", str(_z1()), "--sim", "mujoco", "--states", "1"]) == 0
     assert "damping 2 set to 0" in capsys.readouterr().out
+
+
+def test_continuous_joints_and_collada_collisions_pass_the_check():
+    """The Kinova Jaco 2: continuous joints on every simulator; MuJoCo leaves out the COLLADA
+    collision meshes it cannot read, and says so."""
+    urdf = example_robot_data_dir() / "kinova_description" / "robots" / "kinova.urdf"
+    report = check_robot(urdf, states=3)
+    assert report.passed, report.table()
+    mujoco = next(s for s in report.simulators if s.simulator == "mujoco")
+    assert any("collision mesh base.dae left out" in line for line in mujoco.normalisation)

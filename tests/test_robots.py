@@ -421,6 +421,7 @@ def _foreign_urdfs() -> dict[str, Path]:
         "franka_panda": Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf",
         "kuka_iiwa": Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf",
         "z1": data / "z1_description" / "urdf" / "z1.urdf",  # damping and friction in the URDF
+        "kinova": data / "kinova_description" / "robots" / "kinova.urdf",  # continuous joints
     }
 
 
@@ -461,7 +462,7 @@ def test_a_neutral_configuration_outside_the_limits_is_replaced_by_the_middle(tm
     assert robot.name == "one" and robot.tool_frame == "arm" and robot.home_q.tolist() == [1.0]
 
 
-@pytest.mark.parametrize("name", ["ur3", "franka_panda", "kuka_iiwa", "z1"])
+@pytest.mark.parametrize("name", ["ur3", "franka_panda", "kuka_iiwa", "z1", "kinova"])
 @pytest.mark.parametrize("scenario", ["pose_step", "ramped_lock"])
 def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
     """pose_step and ramped_lock on an arm given by path: MuJoCo and PyBullet follow the embedded
@@ -478,3 +479,36 @@ def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
     assert np.abs(runs["integrator"] - robot.home_q).max() > 1e-4  # it moved
     for sim in ("mujoco", "pybullet"):
         assert np.abs(runs[sim] - runs["integrator"]).max() < 1e-8, sim
+
+
+def test_continuous_joints_are_angles_end_to_end():
+    """The Kinova Jaco 2's continuous joints: one unbounded angle each in q (Pinocchio's cos, sin
+    stay in its backend): dynamics 2π-periodic, no position limits, skipped by JointLimits,
+    integrated without wrapping."""
+    from taskstack import JointLimits
+    from taskstack.plugins import registry
+
+    robot = robots.load(_foreign_urdfs()["kinova"])
+    dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+    model = dynamics.model
+    continuous = [
+        i for i, j in enumerate(model.joint_names) if not np.isfinite(model.position_upper[i])
+    ]
+    assert len(continuous) == 3 and model.nv == 6
+    q = np.array(robot.home_q) + 0.3
+    turned = q.copy()
+    turned[continuous] += 2 * np.pi
+    a, b = dynamics.compute(q, np.ones(6)), dynamics.compute(turned, np.ones(6))
+    np.testing.assert_allclose(b.mass_matrix, a.mass_matrix, atol=1e-12)
+    np.testing.assert_allclose(b.bias + b.gravity, a.bias + a.gravity, atol=1e-9)
+    limits = JointLimits()
+    limits.bind(model)
+    assert not set(limits._names) & {model.joint_names[i] for i in continuous}
+    integrator = registry().simulators.get_obj("integrator")(robot)
+    spin = np.zeros(6)
+    spin[continuous[0]] = 10.0  # rad/s: past ±π within the run
+    state = integrator.reset(q, spin)
+    for _ in range(300):  # τ = b + g: no acceleration, the joint turns at 10 rad/s for 0.6 s
+        terms = dynamics.compute(state.q, state.dq)
+        state = integrator.step(terms.bias + terms.gravity)
+    assert state.q[continuous[0]] - q[continuous[0]] == pytest.approx(6.0, rel=1e-6)  # unwrapped

@@ -246,14 +246,13 @@ _TWO_LINKS = "<link name='a'/><link name='b'/>"
         (
             f"<robot>{_TWO_LINKS}<joint name='j' type='floating'><parent link='a'/>"
             "<child link='b'/></joint></robot>",
-            r"one-DOF joints \(revolute, prismatic\) and fixed joints.*unsupported "
+            r"one-DOF joints \(revolute, continuous, prismatic\) and fixed joints.*unsupported "
             r"joints: j \(floating\)",
         ),
         (
-            f"<robot>{_TWO_LINKS}<joint name='j' type='continuous'><parent link='a'/>"
+            f"<robot>{_TWO_LINKS}<joint name='j' type='planar'><parent link='a'/>"
             "<child link='b'/></joint></robot>",
-            r"a continuous joint two, cos and sin: make it revolute.*unsupported joints: "
-            r"j \(continuous\)",
+            r"unsupported joints: j \(planar\)",
         ),
     ],
 )
@@ -379,3 +378,19 @@ def test_principal_moments_closed_form():
             tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]
         )
         np.testing.assert_allclose(got, np.linalg.eigvalsh(tensor), rtol=1e-9, atol=1e-12)
+
+
+def test_a_continuous_joint_is_one_unbounded_angle(tmp_path):
+    path = tmp_path / "c.urdf"
+    path.write_text(
+        "<robot name='c'><link name='a'/><link name='b'><inertial><mass value='1'/>"
+        "<inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial></link>"
+        "<joint name='j' type='continuous'><parent link='a'/>"
+        "<child link='b'/><axis xyz='0 0 1'/><limit effort='5' velocity='2'/></joint></robot>"
+    )
+    from taskstack.urdf import read_urdf
+
+    joint = read_urdf(path).movable[0]
+    assert joint.type == "continuous" and joint.movable
+    assert joint.lower == -math.inf and joint.upper == math.inf
+    assert joint.effort == 5.0 and joint.velocity == 2.0

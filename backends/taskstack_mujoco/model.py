@@ -174,11 +174,12 @@ def build_model(
     urdf_text = read_urdf_text(path, label)
     tree = parse_urdf(urdf_text, path, label)
     text = mujoco_urdf_text(urdf_text, path, tuple(robot.package_dirs), label)
+    text, dropped = _drop_undecodable_collisions(text)
     try:
         model = mj.MjModel.from_xml_string(text)
     except ValueError as exc:
         raise TaskError(f"{label}: MuJoCo could not compile {path}: {exc}") from None
-    changes = []
+    changes = list(dropped)
     for what, values in (
         ("damping", model.dof_damping),
         ("armature", model.dof_armature),
@@ -195,6 +196,31 @@ def build_model(
         model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
     joints = _joint_map(mj, model, tree, label)
     return model, tree, dataclasses.replace(joints, changes=tuple(changes))
+
+
+#: Mesh formats MuJoCo cannot read (visuals are discarded anyway; contacts are off).
+UNDECODABLE_MESHES = (".dae",)
+
+
+def _drop_undecodable_collisions(text: str) -> tuple[str, tuple[str, ...]]:
+    """The URDF text without the ``<collision>`` elements whose mesh MuJoCo has no decoder for
+    (COLLADA), and one line per element dropped. Contacts are disabled, so collision geometry
+    only shows in the viewer."""
+    root = ET.fromstring(text)
+    dropped = []
+    for link in root.iter("link"):
+        for collision in link.findall("collision"):
+            mesh = collision.find("geometry/mesh")
+            filename = "" if mesh is None else mesh.get("filename", "")
+            if filename.lower().endswith(UNDECODABLE_MESHES):
+                link.remove(collision)
+                dropped.append(
+                    f"link {link.get('name')!r}: collision mesh {Path(filename).name} left out "
+                    "(MuJoCo reads no COLLADA; contacts are off, the viewer shows no collision)"
+                )
+    if not dropped:
+        return text, ()
+    return ET.tostring(root, encoding="unicode"), tuple(dropped)
 
 
 def model_info(robot: RobotDescription, tree: UrdfTree) -> ModelInfo:

@@ -10,7 +10,7 @@ import pinocchio as pin
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, frozen, joint_vector
 from taskstack.errors import TaskError
 from taskstack.robots import RobotDescription
-from taskstack_pinocchio.model import build_model, model_info
+from taskstack_pinocchio.model import Configuration, build_model, model_info
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -25,6 +25,7 @@ class PinocchioDynamics:
         self._data = self._model.createData()
         self._info, self._pin_frame = model_info(robot, self._model)
         self._n = self._model.nv
+        self._configuration = Configuration.of(self._model)
         # Pinocchio < 4 fills only the upper triangle of data.M.
         self._symmetrise = int(pin.__version__.split(".")[0]) < 4
 
@@ -39,7 +40,7 @@ class PinocchioDynamics:
         q = joint_vector("q", q, n)
         dq = joint_vector("dq", dq, n)
         model, data = self._model, self._data
-        pin.computeAllTerms(model, data, q, dq)
+        pin.computeAllTerms(model, data, self._configuration.to_pinocchio(q), dq)
         mass = np.triu(data.M) + np.triu(data.M, 1).T if self._symmetrise else data.M.copy()
         states = {}
         if frames:

@@ -12,7 +12,7 @@ import pinocchio as pin
 from taskstack._checks import as_array, as_positive
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
-from taskstack_pinocchio.model import build_model
+from taskstack_pinocchio.model import Configuration, build_model
 
 DEFAULT_DT = 0.002
 
@@ -25,6 +25,7 @@ class EulerIntegrator:
         self._data = self._model.createData()
         self._dt = as_positive("dt", dt)
         self._joint_names = tuple(self._model.names[j] for j in range(1, self._model.njoints))
+        self._configuration = Configuration.of(self._model)
         #: What the set-up changed in the robot's model: nothing (it is the controller's model).
         self.normalisation: tuple[str, ...] = ()
         self.reset(np.array(robot.home_q, dtype=float))
@@ -49,6 +50,7 @@ class EulerIntegrator:
         n = self._model.nv
         q, dq = as_array("q", q, (n,)), as_array("dq", dq, (n,))
         data = self._model.createData()
+        q = self._configuration.to_pinocchio(q)
         upper = pin.crba(self._model, data, q)
         gravity = pin.computeGeneralizedGravity(self._model, data, q).copy()
         bias = pin.nonLinearEffects(self._model, data, q, dq) - gravity
@@ -70,9 +72,13 @@ class EulerIntegrator:
     def step(self, tau: np.ndarray) -> SimulatorState:
         """Apply tau (n,), N·m, for one step."""
         tau = as_array("tau", tau, (self._model.nv,))
-        ddq = pin.aba(self._model, self._data, self._q, self._dq, tau)
+        ddq = pin.aba(
+            self._model, self._data, self._configuration.to_pinocchio(self._q), self._dq, tau
+        )
         self._dq = self._dq + self._dt * ddq
-        self._q = pin.integrate(self._model, self._q, self._dt * self._dq)
+        self._q = (
+            self._q + self._dt * self._dq
+        )  # pin.integrate for one-DOF joints, angles unwrapped
         self._steps += 1
         self._time = self._steps * self._dt
         return self.state()

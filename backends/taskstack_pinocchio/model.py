@@ -1,6 +1,13 @@
-"""Build a Pinocchio model from a robot description, once, at set-up."""
+"""Build a Pinocchio model from a robot description, once, at set-up.
+
+taskstack's q has one angle per joint; Pinocchio gives a continuous joint (``JointModelRUB*``) two
+configuration coordinates, (cos θ, sin θ). :class:`Configuration` maps one to the other, here and
+nowhere else; velocities and torques are the same vectors in both (one entry per joint).
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -21,11 +28,15 @@ def build_model(robot: RobotDescription) -> pin.Model:
     label = f"robot {robot.name!r}"
     tree = read_urdf(robot.urdf_path, label)
     model = pin.buildModelFromUrdf(str(robot.urdf_path))
-    multi = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nq != 1]
-    if multi or model.nq != model.nv:
+    multi = [
+        model.names[j]
+        for j in range(1, model.njoints)
+        if model.joints[j].nv != 1 or model.joints[j].nq not in (1, 2)
+    ]
+    if multi:
         raise TaskError(
             f"{label}: taskstack supports fixed-base arms with one-DOF joints "
-            f"(revolute/prismatic); joints with other parametrisations: {multi}"
+            f"(revolute, continuous, prismatic); joints with other parametrisations: {multi}"
         )
     names = tuple(model.names[j] for j in range(1, model.njoints))
     if names != tree.joint_names:
@@ -35,6 +46,53 @@ def build_model(robot: RobotDescription) -> pin.Model:
             "taskstack.urdf, so this Pinocchio version is not supported"
         )
     return model
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """taskstack's q (n,), one angle per joint, and Pinocchio's configuration (nq,).
+
+    Attributes:
+        index: each joint's first entry in Pinocchio's configuration (n,).
+        continuous: whether each joint is continuous, (cos θ, sin θ) in Pinocchio (n,).
+        nq: the size of Pinocchio's configuration.
+    """
+
+    index: np.ndarray
+    continuous: np.ndarray
+    nq: int
+
+    @classmethod
+    def of(cls, model: pin.Model) -> Configuration:
+        joints = [model.joints[j] for j in range(1, model.njoints)]
+        return cls(
+            np.array([j.idx_q for j in joints], dtype=int),
+            np.array([j.nq == 2 for j in joints], dtype=bool),
+            int(model.nq),
+        )
+
+    @property
+    def identity(self) -> bool:
+        """No continuous joint: the two are the same vector."""
+        return not self.continuous.any()
+
+    def to_pinocchio(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration (nq,) of the angles q (n,)."""
+        if self.identity:
+            return q
+        out = np.empty(self.nq)
+        plain = ~self.continuous
+        out[self.index[plain]] = q[plain]
+        out[self.index[self.continuous]] = np.cos(q[self.continuous])
+        out[self.index[self.continuous] + 1] = np.sin(q[self.continuous])
+        return out
+
+    def position_limits(self, model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper position limits per joint (n,); ∓inf for a continuous joint."""
+        lower = np.array(model.lowerPositionLimit, dtype=float)[self.index]
+        upper = np.array(model.upperPositionLimit, dtype=float)[self.index]
+        lower[self.continuous], upper[self.continuous] = -np.inf, np.inf
+        return lower, upper
 
 
 def model_info(robot: RobotDescription, model: pin.Model) -> tuple[ModelInfo, list[int]]:
@@ -59,8 +117,8 @@ def model_info(robot: RobotDescription, model: pin.Model) -> tuple[ModelInfo, li
         name=robot.name,
         joint_names=tuple(model.names[j] for j in range(1, model.njoints)),
         frame_names=tuple(names),
-        position_lower=limit(model.lowerPositionLimit, -np.inf),
-        position_upper=limit(model.upperPositionLimit, np.inf),
+        position_lower=limit(Configuration.of(model).position_limits(model)[0], -np.inf),
+        position_upper=limit(Configuration.of(model).position_limits(model)[1], np.inf),
         velocity_limit=limit(model.velocityLimit, np.inf),
         effort_limit=limit(model.effortLimit, np.inf),
     )
