@@ -38,7 +38,9 @@ def _run(args: argparse.Namespace) -> int:
     from taskstack.robots import load
 
     robot = load(
-        args.robot or registry().scenarios.get_obj(args.scenario).robot, tool_frame=args.tool
+        args.robot or registry().scenarios.get_obj(args.scenario).robot,
+        tool_frame=args.tool,
+        fixed_joints=args.fix,
     )
     out = None if args.out is None else args.out / f"{args.scenario}-{robot.name}-{args.sim}"
     result = run_scenario(
@@ -115,6 +117,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     run.add_argument(
         "--tool", default=None, help="the robot's tool frame (default: the robot's, or the last)"
+    )
+    run.add_argument(
+        "--fix",
+        action="append",
+        default=[],
+        metavar="JOINT",
+        help="a joint of a URDF file to make fixed (a gripper finger, a mimic joint); repeat",
     )
     run.add_argument("--dynamics", default="pinocchio", help="controller dynamics backend")
     run.add_argument("--duration", type=float, default=None, help="seconds (default: scenario's)")

@@ -16,22 +16,17 @@ draws come from ``numpy.random.default_rng(seed)``: a run with the same faults i
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from taskstack.errors import UnknownNameError, ValueRangeError
 from taskstack.robots import RobotDescription
-from taskstack.urdf import read_urdf, read_urdf_text, resolve_mesh
+from taskstack.urdf import read_urdf, read_urdf_text, write_variant
 
 __all__ = ["Faults", "FaultyFeedback"]
 
@@ -106,28 +101,7 @@ class Faults:
             if inertia is not None:
                 for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
                     inertia.set(key, repr(float(inertia.get(key, "0")) * factor))
-        for mesh in root.iter("mesh"):  # the copy lives elsewhere: meshes by absolute path
-            filename = mesh.get("filename", "")
-            if filename:  # package:// too: not every simulator is given the package folders
-                resolved = resolve_mesh(filename, robot.urdf_path, robot.package_dirs)
-                mesh.set("filename", str(resolved))
-        scaled = ET.tostring(root, encoding="unicode")
-        digest = hashlib.sha256((scaled + json.dumps(self._scales)).encode("utf-8")).hexdigest()[
-            :16
-        ]
-        user = os.getuid() if hasattr(os, "getuid") else "user"
-        folder = Path(tempfile.gettempdir()) / f"taskstack-faults-{user}"
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        path = folder / f"{robot.name}-{digest}.urdf"
-        try:
-            current = path.read_text(encoding="utf-8") if path.is_file() else None
-        except (OSError, UnicodeDecodeError):
-            current = None
-        if current != scaled:  # absent, or not what it should be: (re)write it atomically
-            handle, partial = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp")
-            with os.fdopen(handle, "w", encoding="utf-8") as stream:
-                stream.write(scaled)
-            os.replace(partial, path)  # readers see the old file or the new one, never half
+        path = write_variant(robot.name, robot.urdf_path, root, robot.package_dirs)
         return dataclasses.replace(robot, urdf_path=path)
 
     def feedback(self, n: int) -> FaultyFeedback:

@@ -63,6 +63,7 @@ def load(
     tool_frame: str | None = None,
     home_q: Sequence[float] | np.ndarray | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
+    fixed_joints: Sequence[str] = (),
 ) -> RobotDescription:
     """A robot description: a registered robot's name, the path of a URDF file, or a
     RobotDescription (returned as is, but for the overrides).
@@ -75,6 +76,8 @@ def load(
             neutral configuration (0) clipped into the joint limits.
         package_dirs: directories against which ``package://`` mesh URIs resolve; default for a
             file: its folder and every folder above it (ROS's layout, ``<pkg>/urdf/arm.urdf``).
+        fixed_joints: joints of a file to make fixed (a gripper's fingers, a mimic joint): every
+            backend then loads a copy of the URDF with them fixed.
 
     Raises UnknownNameError (listing the registered robots) for a name that is neither registered
     nor a file, TaskError for a file taskstack cannot read (naming the file and the fault).
@@ -88,7 +91,13 @@ def load(
     elif isinstance(robot, (str, os.PathLike)) and (
         Path(robot).suffix.lower() in URDF_SUFFIXES + MJCF_SUFFIXES or Path(robot).exists()
     ):
-        return from_urdf(robot, tool_frame=tool_frame, home_q=home_q, package_dirs=package_dirs)
+        return from_urdf(
+            robot,
+            tool_frame=tool_frame,
+            home_q=home_q,
+            package_dirs=package_dirs,
+            fixed_joints=fixed_joints,
+        )
     elif isinstance(robot, str):
         raise UnknownNameError(
             "robot", robot, names(), hint="or give the path of a URDF file (robot.urdf)"
@@ -97,6 +106,11 @@ def load(
         raise TaskError(
             f"a robot is a registered name, a path to a URDF file or a RobotDescription, "
             f"got {robot!r}"
+        )
+    if fixed_joints:
+        raise TaskError(
+            f"fixed_joints applies to a robot loaded from a file; {description.name!r} is "
+            "a description already (load its URDF by path to fix joints)"
         )
     changes: dict[str, object] = {}
     if tool_frame is not None:
@@ -115,6 +129,7 @@ def from_urdf(
     tool_frame: str | None = None,
     home_q: Sequence[float] | np.ndarray | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
+    fixed_joints: Sequence[str] = (),
 ) -> RobotDescription:
     """The description of the fixed-base arm in the URDF file ``path``, with the defaults of
     :func:`load` (``name``: the URDF's ``<robot name>``)."""
@@ -130,6 +145,10 @@ def from_urdf(
         raise TaskError(f"robot file {file} does not exist (or is not a file)")
     file = file.resolve()
     label = f"robot file {file.name!r}"
+    dirs = tuple(file.parents) if package_dirs is None else tuple(Path(d) for d in package_dirs)
+    source = file
+    if fixed_joints:
+        file = _with_fixed_joints(file, tuple(fixed_joints), dirs, label)
     tree = read_urdf(file, label)
     if not tree.movable:
         raise TaskError(f"{file}: the robot has no movable joint; taskstack drives arms")
@@ -153,15 +172,40 @@ def from_urdf(
                 f"home_q must have shape ({len(tree.movable)},) for the joints "
                 f"{list(tree.joint_names)} of {file.name}, got {home.shape}"
             )
-    dirs = tuple(file.parents) if package_dirs is None else tuple(Path(d) for d in package_dirs)
     return RobotDescription(
         name=name or tree.name or file.stem,
         urdf_path=file,
         tool_frame=tool_frame,
         home_q=home,
         package_dirs=dirs,
-        summary=f"{tree.name or file.stem} from {file}",
+        summary=f"{tree.name or file.stem} from {source}"
+        + (f", fixed: {', '.join(fixed_joints)}" if fixed_joints else ""),
     )
+
+
+def _with_fixed_joints(
+    file: Path, joints: tuple[str, ...], package_dirs: tuple[Path, ...], label: str
+) -> Path:
+    """A copy of the URDF ``file`` with ``joints`` fixed (their axis, limits, mimic and dynamics
+    dropped; links and masses kept)."""
+    import xml.etree.ElementTree as ET
+
+    from taskstack.urdf import read_urdf_text, write_variant
+
+    root = ET.fromstring(read_urdf_text(file, label))
+    elements = {j.get("name"): j for j in root.findall("joint")}
+    unknown = [j for j in joints if j not in elements]
+    if unknown:
+        raise UnknownNameError(
+            "joint", unknown[0], sorted(n for n in elements if n), "in fixed_joints"
+        )
+    for name in joints:
+        joint = elements[name]
+        joint.set("type", "fixed")
+        for tag in ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration"):
+            for element in joint.findall(tag):
+                joint.remove(element)
+    return write_variant(file.stem, file, root, package_dirs)
 
 
 def _last_frame(tree: object) -> str:

@@ -40,6 +40,7 @@ __all__ = [
     "read_urdf",
     "read_urdf_text",
     "resolve_mesh",
+    "write_variant",
 ]
 
 #: The movable joint types taskstack supports: one degree of freedom, one entry of q (a continuous
@@ -309,6 +310,40 @@ def resolve_mesh(
     )
 
 
+def write_variant(
+    robot_name: str, urdf_path: Path, root: ET.Element, package_dirs: Iterable[Path] = ()
+) -> Path:
+    """Write the edited URDF ``root`` of the file ``urdf_path`` as a copy every backend loads the
+    same way, and return its path: mesh filenames made absolute (the copy lives elsewhere), in a
+    per-user folder of the temporary directory, named by a hash of its text (rewritten
+    atomically when absent or not what it should be)."""
+    import hashlib
+    import os
+    import tempfile
+
+    dirs = tuple(package_dirs)
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if filename:  # package:// too: not every simulator is given the package folders
+            mesh.set("filename", str(resolve_mesh(filename, urdf_path, dirs)))
+    text = ET.tostring(root, encoding="unicode")
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    user = os.getuid() if hasattr(os, "getuid") else "user"
+    folder = Path(tempfile.gettempdir()) / f"taskstack-robots-{user}"
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    path = folder / f"{robot_name}-{digest}.urdf"
+    try:
+        current = path.read_text(encoding="utf-8") if path.is_file() else None
+    except (OSError, UnicodeDecodeError):
+        current = None
+    if current != text:
+        handle, partial = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp")
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        os.replace(partial, path)  # readers see the old file or the new one, never half
+    return path
+
+
 def _prefix(label: str) -> str:
     return f"{label}: " if label else ""
 
@@ -320,6 +355,14 @@ def _parse_joint(element: ET.Element, links: dict[str, UrdfLink], where: str) ->
     if kind not in JOINT_TYPES:
         raise TaskError(
             f"{where}: joint {name!r} has type {kind!r}; valid URDF types: {', '.join(JOINT_TYPES)}"
+        )
+    mimic = element.find("mimic")
+    if mimic is not None and kind in MOVABLE_TYPES:
+        raise TaskError(
+            f"{where}: joint {name!r} mimics joint {mimic.get('joint', '')!r}; taskstack drives "
+            "independent joints only (Pinocchio and the simulators would each couple it their "
+            f"own way, or not): load the robot with fixed_joints=[{name!r}, ...] (a gripper's "
+            "fingers), or remove the <mimic>"
         )
     parent_el, child_el = element.find("parent"), element.find("child")
     parent = "" if parent_el is None else parent_el.get("link", "")

@@ -127,9 +127,10 @@ def test_compiler_element_is_replaced_and_merged(arm6):
     assert ET.fromstring(bare).find("mujoco/compiler").attrib == COMPILER_OPTIONS
 
 
-def test_branching_tree_joint_order_and_mimic(tmp_path):
+def test_branching_tree_joint_order_and_independent_joints(tmp_path):
     """A branched robot (children ordered by joint name, see test_urdf.py) has Pinocchio's joint
-    order and dynamics; a <mimic> joint stays independent (MuJoCo's joint equality is disabled)."""
+    order and dynamics; its joints move independently (MuJoCo's equality constraints, which a
+    URDF <mimic> would become, are disabled; the reader refuses a <mimic> anyway)."""
     urdf = tmp_path / "fork.urdf"
     urdf.write_text(fork_urdf())
     robot = RobotDescription("fork", urdf, "tip_b", np.zeros(4))
@@ -142,7 +143,7 @@ def test_branching_tree_joint_order_and_mimic(tmp_path):
     ours, ref = mj_dyn.compute(q, dq), pin_dyn.compute(q, dq)
     np.testing.assert_allclose(ours.mass_matrix, ref.mass_matrix, atol=TOL)
     np.testing.assert_allclose(ours.nonlinear, ref.nonlinear, atol=TOL)
-    # the mimic equality MuJoCo creates is disabled: the joints move independently
+    # the joints move independently
     sim = MujocoSimulator(robot)
     sim.reset(np.zeros(4))
     tau = np.array([0.0, 0.0, 0.0, 0.5])

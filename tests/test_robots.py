@@ -471,7 +471,8 @@ def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
 
     # iiwa's neutral configuration points the arm straight up: singular, the path cannot start
     home = {"kuka_iiwa": [0.0, 0.4, 0.0, -1.2, 0.0, 0.6, 0.0]}.get(name)
-    robot = robots.load(_foreign_urdfs()[name], home_q=home)
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"] if name == "franka_panda" else []
+    robot = robots.load(_foreign_urdfs()[name], home_q=home, fixed_joints=fingers)
     runs = {
         sim: run_scenario(scenario, simulator=sim, robot=robot, duration=1.0).log.q
         for sim in ("integrator", "mujoco", "pybullet")
@@ -512,3 +513,20 @@ def test_continuous_joints_are_angles_end_to_end():
         terms = dynamics.compute(state.q, state.dq)
         state = integrator.step(terms.bias + terms.gravity)
     assert state.q[continuous[0]] - q[continuous[0]] == pytest.approx(6.0, rel=1e-6)  # unwrapped
+
+
+def test_a_mimic_joint_is_refused_unless_fixed():
+    """PyBullet's Panda couples its fingers by <mimic>: a clear error naming the joint and the
+    way out; with the fingers fixed it loads (a copy of the URDF every backend reads)."""
+    path = _foreign_urdfs()["franka_panda"]
+    with pytest.raises(TaskError, match="'panda_finger_joint2' mimics joint 'panda_finger_joint1'"):
+        robots.load(path)
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    robot = robots.load(path, fixed_joints=fingers)
+    assert robot.urdf_path != path.resolve() and robot.tool_frame == "panda_grasptarget"
+    assert robot.home_q.shape == (7,) and "fixed: panda_finger_joint1" in robot.summary
+    assert robots.load(path, fixed_joints=fingers).urdf_path == robot.urdf_path  # one copy
+    with pytest.raises(UnknownNameError, match=r"unknown joint 'finger'.*in fixed_joints"):
+        robots.load(path, fixed_joints=["finger"])
+    with pytest.raises(TaskError, match="fixed_joints applies to a robot loaded from a file"):
+        robots.load("arm6", fixed_joints=["base_yaw"])

@@ -21,11 +21,9 @@ from taskstack.urdf import UrdfJoint, parse_urdf, read_urdf, read_urdf_text, res
 ROBOTS = sorted(registry().robots)
 
 
-def fork_urdf() -> str:
+def fork_urdf(mimic: bool = False) -> str:
     """A base with two two-link branches; branch ``b`` comes first in the file, ``a`` sorts first.
-
-    Joint ``b2`` mimics ``a2`` (Pinocchio, and so taskstack, treats it as an independent joint).
-    """
+    ``mimic=True``: joint ``b2`` mimics ``a2`` (refused by the reader: fix it to load it)."""
 
     def link(name: str) -> str:
         return (
@@ -43,7 +41,7 @@ def fork_urdf() -> str:
     parts = [link(n) for n in ("base", "lb1", "lb2", "la1", "la2", "tip_b")]
     parts += [
         joint("b1", "base", "lb1", "0 0.2 0.1", "1 0 0"),
-        joint("b2", "lb1", "lb2", "0 0 0.2", "0 1 0", '<mimic joint="a2"/>'),
+        joint("b2", "lb1", "lb2", "0 0 0.2", "0 1 0", '<mimic joint="a2"/>' if mimic else ""),
         '<joint name="tip_b" type="fixed"><parent link="lb2"/><child link="tip_b"/>'
         '<origin xyz="0 0 0.2"/></joint>',
         joint("a1", "base", "la1", "0 -0.2 0.1", "0 1 0"),
@@ -291,6 +289,9 @@ def test_reader_imports_no_engine():
         "dataclasses",
         "pathlib",
         "urllib.parse",
+        "hashlib",
+        "os",
+        "tempfile",
         "taskstack.errors",
     }, imported
 
@@ -394,3 +395,10 @@ def test_a_continuous_joint_is_one_unbounded_angle(tmp_path):
     assert joint.type == "continuous" and joint.movable
     assert joint.lower == -math.inf and joint.upper == math.inf
     assert joint.effort == 5.0 and joint.velocity == 2.0
+
+
+def test_a_mimic_joint_is_refused_naming_it(tmp_path):
+    urdf = tmp_path / "fork.urdf"
+    urdf.write_text(fork_urdf(mimic=True))
+    with pytest.raises(TaskError, match=r"joint 'b2' mimics joint 'a2'.*fixed_joints=\['b2'"):
+        read_urdf(urdf)
