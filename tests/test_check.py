@@ -66,3 +66,27 @@ def test_continuous_joints_and_collada_collisions_pass_the_check():
     assert report.passed, report.table()
     mujoco = next(s for s in report.simulators if s.simulator == "mujoco")
     assert any("collision mesh base.dae left out" in line for line in mujoco.normalisation)
+
+
+def test_a_massless_link_on_a_joint_gets_one_rule_on_every_simulator(tmp_path):
+    """A link on a joint with no <inertial> (its child carries the mass): Pinocchio takes it,
+    PyBullet's 1 kg is set to 0, MuJoCo (which refuses it) gets 1e-12 kg — all reported, all
+    within the tolerances."""
+    urdf = tmp_path / "ml.urdf"
+    urdf.write_text(
+        """<robot name="ml"><link name="base"/><link name="mid"/>
+  <link name="arm"><inertial><mass value="1"/><origin xyz="0.2 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="mid"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="mid"/><child link="arm"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="10" velocity="2"/></joint>
+</robot>"""
+    )
+    report = check_robot(urdf, states=2)
+    assert report.passed, report.table()
+    rows = {s.simulator: s for s in report.simulators}
+    assert any(
+        "link 'mid': no mass in the URDF, on a joint" in c for c in rows["mujoco"].normalisation
+    )
+    assert any("link 'mid': no <inertial>" in c for c in rows["pybullet"].normalisation)

@@ -8,7 +8,9 @@ descriptions carry no simulator settings; these are forced here, whatever the UR
 * ``discardvisual="true"``: collision geometry only (visual meshes, often COLLADA, are not loaded);
 * ``fusestatic="false"``: links on fixed joints (``tool0``) stay bodies, so they can be frames;
 * ``strippath="false"``: mesh paths are used as written (they are made absolute here);
-* ``inertiafromgeom="false"``, ``balanceinertia="false"``: the URDF ``<inertial>`` is used unchanged.
+* ``inertiafromgeom="false"``, ``balanceinertia="false"``: the URDF ``<inertial>`` is used unchanged
+  (but for a link on a joint without mass, which MuJoCo refuses: it gets :data:`MASSLESS_BODY` in
+  the ``MjSpec`` before compiling, reported in the simulator's ``normalisation``).
 
 After compiling, joint damping, armature and dry friction are zeroed (the controller's model has
 none), ``opt.timestep`` is set to dt, and these constraint families are disabled:
@@ -67,6 +69,10 @@ COMPILER_OPTIONS = {
     "inertiafromgeom": "false",
     "balanceinertia": "false",
 }
+#: MuJoCo refuses a body on a joint without mass or inertia (Pinocchio and PyBullet take it): such
+#: a link gets this mass, kg, and diagonal inertia, kg·m², in MuJoCo's spec (reported), a change of
+#: the dynamics far below any tolerance.
+MASSLESS_BODY = (1e-12, 1e-14)
 
 _COMMENT = re.compile(r"<!--.*?-->", re.S)
 _MUJOCO_BLOCK = re.compile(r"<mujoco\b[^>]*?/>|<mujoco\b[^>]*>.*?</mujoco\s*>", re.S)
@@ -175,11 +181,21 @@ def build_model(
     tree = parse_urdf(urdf_text, path, label)
     text = mujoco_urdf_text(urdf_text, path, tuple(robot.package_dirs), label)
     text, dropped = _drop_undecodable_collisions(text)
+    changes = list(dropped)
     try:
-        model = mj.MjModel.from_xml_string(text)
+        spec = mj.MjSpec.from_string(text)
+        massless = {link.name for link in tree.links if link.mass == 0.0 and not link.has_inertia}
+        for body in spec.bodies:
+            if body.name in massless and len(body.joints):
+                body.mass = MASSLESS_BODY[0]
+                body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
+                changes.append(
+                    f"link {body.name!r}: no mass in the URDF, on a joint; MuJoCo, which needs "
+                    f"one, gets {MASSLESS_BODY[0]:g} kg, {MASSLESS_BODY[1]:g} kg·m²"
+                )
+        model = spec.compile()
     except ValueError as exc:
         raise TaskError(f"{label}: MuJoCo could not compile {path}: {exc}") from None
-    changes = list(dropped)
     for what, values in (
         ("damping", model.dof_damping),
         ("armature", model.dof_armature),
