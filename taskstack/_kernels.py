@@ -124,8 +124,8 @@ def _jacobi_eigenvalues(S: np.ndarray) -> np.ndarray:
     return np.sort(values)
 
 
-#: filter_silent counts a direction as dropped by both forms only this far below the rank
-#: threshold: near it the two forms' rank decisions may differ (the filtered one fades it out).
+#: filter_silent counts a direction as dropped (kept) by both forms only this far below (above)
+#: the rank threshold: near it the two forms' rank decisions may differ.
 SILENT_DROP_RATIO = 1e-3
 
 
@@ -140,9 +140,9 @@ def filter_silent(
 ) -> np.ndarray | None:
     """Whether a filtered level changes nothing in any branch: every eigenvalue of its weighted
     Gram ``W M_b M_bᵀ W`` (M_b = J P_b over the rows on in ``mask`` (B or 1, m), whitened J (m, n),
-    weights w (m,), projectors P (B or 1, n, n)) is either ≥ ``sigma_high`` (the filter keeps it
-    whole) or ≤ SILENT_DROP_RATIO × the branch's rank ``threshold`` (B or 1,) (a direction the
-    levels above took: the truncated inverse certainly drops it too). Certified by a Cholesky
+    weights w (m,), projectors P (B or 1, n, n)) is either ≥ ``sigma_high`` and ≥ the branch's rank
+    ``threshold`` (B or 1,) / SILENT_DROP_RATIO (both forms keep it whole), or ≤ SILENT_DROP_RATIO ×
+    the threshold (a direction the levels above took: both forms certainly drop it). Certified by a Cholesky
     factor R (``1/‖R⁻¹‖_F² ≥ sigma_high``) where it suffices, else by the eigenvalues (Jacobi).
     Returns the kept eigenvalues (ascending) of branch ``all_on`` when it holds, else None."""
     ok, sigma, count = _filter_silent(
@@ -209,8 +209,8 @@ def _filter_silent(
             kept = 0
             for a in range(k):
                 if values[a] > SILENT_DROP_RATIO * tb:
-                    if values[a] < sigma_high:
-                        return False, sigma, 0  # in the band, below it, or near the threshold
+                    if values[a] < sigma_high or values[a] * SILENT_DROP_RATIO < tb:
+                        return False, sigma, 0  # in or below the band, or near the threshold
                     if b == all_on or size == 1:
                         sigma[kept] = values[a]
                     kept += 1

@@ -1036,7 +1036,8 @@ class _Solver:
             m = span.stop - span.start
             w = np.ones(m) if rows.weights is None else rows.weights
             sigma = _kernels.weighted_sigmas(L_inv, span.start, span.stop, w)  # (B, m) ascending
-            high = rows.singular.sigma_high
+            # every direction kept whole: above the band and above the weighted rank threshold
+            high = max(rows.singular.sigma_high, self.rank_rtol * float(rows.norms2 @ w**2))
             if (sigma[0, 0] < high) if len(sigma) == 1 else not np.all(sigma[:, 0] >= high):
                 return None
             silent[k] = tuple(zip(sigma[0].tolist(), [1.0] * m, strict=True))  # leaf 0: all on
@@ -1128,10 +1129,14 @@ class _Solver:
                 m_on = np.full(size, m)
             threshold = self.rank_rtol * scale
             return self._filtered(rows.singular, batch, M, d, threshold, m_on, exact_later)
+        J, f, norms2 = rows.J, rows.f, rows.norms2
+        if silent is not None and rows.weights is not None:  # the filter's metric, as the
+            w = rows.weights  # reference solves it (a level that drops a direction depends on it)
+            J, f, norms2 = J * w[:, None], f * w, norms2 * w**2
         batch.u, batch.P, rank, m_on = _kernels.level_branches(
-            rows.J,
-            rows.f,
-            rows.norms2,
+            J,
+            f,
+            norms2,
             np.ones((1, rows.J.shape[0])) if mask is None else mask,
             batch.u,
             np.eye(n)[None] if batch.P is None else batch.P,

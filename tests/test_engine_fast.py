@@ -504,3 +504,32 @@ def test_a_silent_filter_takes_the_fused_path_with_the_references_result():
             rtol=1e-8,
         )
         assert all(h_dir == 1.0 for _, h_dir in fast.levels[1].directions)
+
+
+def test_silent_filters_keep_the_row_weights_metric():
+    """Regressions (a review's): where a silent filtered level drops a direction, or its weights
+    move a direction across the rank threshold, the fast paths solve it in the weighted metric,
+    as the reference does (before: the unweighted least-squares compromise, and a direction kept
+    or dropped by the unweighted threshold — τ off by O(1), or 1e4)."""
+    # two rows that coincide in the null space of the level above, weights 1 and 3
+    levels = [
+        [Block(np.array([[1.0, 0, 0]]), np.array([0.5]))],
+        FilteredLevel(
+            [Block(np.array([[1.0, 1.0, 0]]), np.array([1.0])),
+             Block(np.array([[2.0, 1.0, 0]]), np.array([0.0]))],
+            SingularFilter(sigma_high=0.02, sigma_low=0.01),
+            [np.array([1.0]), np.array([3.0])],
+        ),
+        [Block(np.eye(3), np.zeros(3))],
+    ]  # fmt: skip
+    A = np.diag([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(solve(A, levels).tau, engine_reference.solve(A, levels).tau)
+    # weights that put one row below (or above) the weighted rank threshold
+    band = SingularFilter(sigma_high=0.02, sigma_low=0.01)
+    J, f = np.array([[1.0, 0, 0], [0, 1.0, 0]]), np.array([1.0, 1.0])
+    for w, rows in ((np.array([1e5, 1.0]), J), (np.array([1.0, 1e5]), J * [[1.0], [1e-5]])):
+        for below in ([], [[Block(np.eye(3), np.zeros(3))]]):
+            lv = [FilteredLevel([Block(rows, f)], band, [w]), *below]
+            fast, ref = solve(np.eye(3), lv), engine_reference.solve(np.eye(3), lv)
+            np.testing.assert_allclose(fast.tau, ref.tau, atol=1e-9)
+            np.testing.assert_allclose(fast.levels[0].directions, ref.levels[0].directions)
