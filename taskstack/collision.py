@@ -72,6 +72,7 @@ from pathlib import Path
 
 import coal
 import numpy as np
+import pinocchio as pin
 
 from taskstack._checks import as_array, as_positive
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, read_only
@@ -708,13 +709,7 @@ def _origin(element: ET.Element | None, where: str) -> tuple[np.ndarray, np.ndar
         return np.zeros(3), np.eye(3)
     xyz = np.array(_floats(element.get("xyz", "0 0 0"), 3, f"{where} <origin xyz>"))
     roll, pitch, yaw = _floats(element.get("rpy", "0 0 0"), 3, f"{where} <origin rpy>")
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-    )  # fmt: skip
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return xyz, rz @ ry @ rx
+    return xyz, np.array(pin.rpy.rpyToMatrix(roll, pitch, yaw))
 
 
 def _floats(text: str, count: int, where: str) -> tuple[float, ...]:

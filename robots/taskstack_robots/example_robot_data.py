@@ -63,6 +63,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from taskstack.errors import MissingDependencyError, TaskError
 from taskstack.robots import RobotDescription
@@ -482,30 +483,13 @@ def _principal_frame(principal: np.ndarray, axes: np.ndarray) -> tuple[np.ndarra
 
 
 def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll) (Pinocchio's)."""
+    return np.array(pin.rpy.rpyToMatrix(*rpy))
 
 
 def _matrix_rpy(rotation: np.ndarray) -> tuple[float, float, float]:
-    """Inverse of :func:`_rpy_matrix`, for |pitch| < π/2."""
-    pitch = math.atan2(-rotation[2, 0], math.hypot(rotation[0, 0], rotation[1, 0]))
-    roll = math.atan2(rotation[2, 1], rotation[2, 2])
-    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+    """Inverse of :func:`_rpy_matrix`, for |pitch| < π/2 (Pinocchio's)."""
+    roll, pitch, yaw = (float(a) for a in pin.rpy.matrixToRpy(rotation))
     return roll, pitch, yaw
 
 
