@@ -65,6 +65,7 @@ whose results may then differ from one call to the next within GJK_TOLERANCE.
 from __future__ import annotations
 
 import math
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -76,7 +77,12 @@ import pinocchio as pin
 
 from taskstack._checks import as_array, as_positive
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, read_only
-from taskstack.errors import TaskError, UnknownFrameError, ValueRangeError
+from taskstack.errors import (
+    CollisionGeometryWarning,
+    TaskError,
+    UnknownFrameError,
+    ValueRangeError,
+)
 from taskstack.robots import RobotDescription
 
 __all__ = [
@@ -651,7 +657,8 @@ def bodies_from_urdf(
       cylinder, caps overhanging by the radius);
     * ``<box size>``: the capsule along the box's longest side, segment that side, radius the
       half-diagonal of the other two (conservative: spec §7 asks for strictly convex bodies);
-    * ``<mesh>``: skipped and listed in ``skipped`` (declare spheres or capsules for them).
+    * ``<mesh>``: skipped, listed in ``skipped`` and named in a CollisionGeometryWarning (declare
+      spheres or capsules for them).
 
     Args:
         robot: a RobotDescription, or the URDF file.
@@ -700,6 +707,14 @@ def bodies_from_urdf(
                 skipped.append(f"{link} <collision> {i}: <{tag}> is not a primitive, skipped")
                 continue
             bodies.append(RobotBody(name, link, shape, position, rotation))
+    if skipped:
+        warnings.warn(
+            f"{path.name}: {len(skipped)} collision element(s) did not become bodies (only "
+            "spheres, cylinders and boxes do; declare RobotBody spheres or capsules for the "
+            f"others): {'; '.join(skipped)}",
+            CollisionGeometryWarning,
+            stacklevel=2,
+        )
     return UrdfBodies(tuple(bodies), tuple(skipped))
 
 

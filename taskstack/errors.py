@@ -97,3 +97,8 @@ class EmptyStackWarning(UserWarning):
 class VelocityLimitWarning(UserWarning):
     """The joint state given to the controller moves a joint faster than its velocity limit: the
     torque is then outside the bound the default stacks keep (docs/safety.md)."""
+
+
+class CollisionGeometryWarning(UserWarning):
+    """Collision geometry of the robot's description that did not become a collision body (a
+    mesh), named in the message."""

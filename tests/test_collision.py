@@ -312,7 +312,10 @@ def test_bodies_from_urdf(arm6):
     along = np.clip(local[:, 2], -box.shape.length / 2, box.shape.length / 2)
     radial = np.linalg.norm(local - np.outer(along, [0, 0, 1]), axis=1)
     assert np.all(radial <= box.shape.radius + 1e-12)
-    ur5 = bodies_from_urdf(registry().robots.get_obj("ur5"))
+    from taskstack.errors import CollisionGeometryWarning
+
+    with pytest.warns(CollisionGeometryWarning, match=r"did not become bodies.*base_link"):
+        ur5 = bodies_from_urdf(registry().robots.get_obj("ur5"))
     assert any("base_link" in line and "<mesh>" in line for line in ur5.skipped)
 
 
