@@ -102,3 +102,8 @@ class VelocityLimitWarning(UserWarning):
 class CollisionGeometryWarning(UserWarning):
     """Collision geometry of the robot's description that did not become a collision body (a
     mesh), named in the message."""
+
+
+class ModelRepairWarning(UserWarning):
+    """A robot description was changed to be loadable (an impossible inertia repaired), named in
+    the message."""

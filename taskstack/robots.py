@@ -64,6 +64,7 @@ def load(
     home_q: Sequence[float] | np.ndarray | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     fixed_joints: Sequence[str] = (),
+    repair_inertia: bool = False,
 ) -> RobotDescription:
     """A robot description: a registered robot's name, the path of a URDF file, or a
     RobotDescription (returned as is, but for the overrides).
@@ -78,6 +79,10 @@ def load(
             file: its folder and every folder above it (ROS's layout, ``<pkg>/urdf/arm.urdf``).
         fixed_joints: joints of a file to make fixed (a gripper's fingers, a mimic joint): every
             backend then loads a copy of the URDF with them fixed.
+        repair_inertia: an inertia tensor of a file that breaks the triangle inequality (a
+            principal moment above the sum of the others, as CAD exports often have by a few %)
+            gets its two smaller moments raised to match, in a copy every backend loads; each
+            repair is named in a ModelRepairWarning. Default: such a file is refused.
 
     Raises UnknownNameError (listing the registered robots) for a name that is neither registered
     nor a file, TaskError for a file taskstack cannot read (naming the file and the fault).
@@ -97,6 +102,7 @@ def load(
             home_q=home_q,
             package_dirs=package_dirs,
             fixed_joints=fixed_joints,
+            repair_inertia=repair_inertia,
         )
     elif isinstance(robot, str):
         raise UnknownNameError(
@@ -107,10 +113,10 @@ def load(
             f"a robot is a registered name, a path to a URDF file or a RobotDescription, "
             f"got {robot!r}"
         )
-    if fixed_joints:
+    if fixed_joints or repair_inertia:
         raise TaskError(
-            f"fixed_joints applies to a robot loaded from a file; {description.name!r} is "
-            "a description already (load its URDF by path to fix joints)"
+            f"fixed_joints and repair_inertia apply to a robot loaded from a file; "
+            f"{description.name!r} is a description already (load its URDF by path)"
         )
     changes: dict[str, object] = {}
     if tool_frame is not None:
@@ -130,6 +136,7 @@ def from_urdf(
     home_q: Sequence[float] | np.ndarray | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     fixed_joints: Sequence[str] = (),
+    repair_inertia: bool = False,
 ) -> RobotDescription:
     """The description of the fixed-base arm in the URDF file ``path``, with the defaults of
     :func:`load` (``name``: the URDF's ``<robot name>``)."""
@@ -147,8 +154,8 @@ def from_urdf(
     label = f"robot file {file.name!r}"
     dirs = tuple(file.parents) if package_dirs is None else tuple(Path(d) for d in package_dirs)
     source = file
-    if fixed_joints:
-        file = _with_fixed_joints(file, tuple(fixed_joints), dirs, label)
+    if fixed_joints or repair_inertia:
+        file = _variant(file, tuple(fixed_joints), repair_inertia, dirs, label)
     tree = read_urdf(file, label)
     if not tree.movable:
         raise TaskError(f"{file}: the robot has no movable joint; taskstack drives arms")
@@ -183,13 +190,19 @@ def from_urdf(
     )
 
 
-def _with_fixed_joints(
-    file: Path, joints: tuple[str, ...], package_dirs: tuple[Path, ...], label: str
+def _variant(
+    file: Path,
+    joints: tuple[str, ...],
+    repair_inertia: bool,
+    package_dirs: tuple[Path, ...],
+    label: str,
 ) -> Path:
     """A copy of the URDF ``file`` with ``joints`` fixed (their axis, limits, mimic and dynamics
-    dropped; links and masses kept)."""
+    dropped; links and masses kept) and, with ``repair_inertia``, impossible inertias repaired."""
+    import warnings
     import xml.etree.ElementTree as ET
 
+    from taskstack.errors import ModelRepairWarning
     from taskstack.urdf import read_urdf_text, write_variant
 
     root = ET.fromstring(read_urdf_text(file, label))
@@ -205,7 +218,50 @@ def _with_fixed_joints(
         for tag in ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration"):
             for element in joint.findall(tag):
                 joint.remove(element)
+    repairs = _repair_inertias(root) if repair_inertia else []
+    if repairs:
+        warnings.warn(
+            f"{file.name}: inertia tensors repaired (every backend loads the repaired copy): "
+            + "; ".join(repairs),
+            ModelRepairWarning,
+            stacklevel=3,
+        )
     return write_variant(file.stem, file, root, package_dirs)
+
+
+#: A repaired tensor's largest principal moment is this much below the sum of the others.
+_REPAIR_MARGIN = 1e-9
+
+
+def _repair_inertias(root: object) -> list[str]:
+    """Raise the two smaller principal moments of every ``<inertia>`` that breaks the triangle
+    inequality so that their sum exceeds the largest by a relative 1e-9 (in place); one line per
+    repair."""
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    repairs = []
+    for link in root.findall("link"):  # type: ignore[attr-defined]
+        inertia = link.find("inertial/inertia")
+        if inertia is None:
+            continue
+        v = {k: float(inertia.get(k, "0")) for k in keys}
+        tensor = np.array(
+            [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+             [v["ixz"], v["iyz"], v["izz"]]]
+        )  # fmt: skip
+        moments, axes = np.linalg.eigh(tensor)
+        if moments[0] < 0.0 or moments[0] + moments[1] >= moments[2]:
+            continue  # fine, or not a matter of a few %: left to the reader's error
+        factor = moments[2] * (1.0 + _REPAIR_MARGIN) / (moments[0] + moments[1])
+        repaired = moments.copy()
+        repaired[:2] *= factor
+        fixed = axes @ np.diag(repaired) @ axes.T
+        for key, (i, j) in zip(keys, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), strict=True):
+            inertia.set(key, repr(float(fixed[i, j])))
+        repairs.append(
+            f"link {link.get('name')!r}: principal moments {moments[0]:.6g}, {moments[1]:.6g}, "
+            f"{moments[2]:.6g} kg·m² → the two smaller × {factor:.6g}"
+        )
+    return repairs
 
 
 def _last_frame(tree: object) -> str:

@@ -429,9 +429,15 @@ def _check_inertial(inertial: ET.Element, link: str, where: str) -> tuple[float,
             if a < -slack
             else "breaks the triangle inequality (a principal moment exceeds the sum of the others)"
         )
+        hint = (
+            ""
+            if a < -slack
+            else "; load the robot with repair_inertia=True to raise the two "
+            "smaller moments to match (a copy every backend loads)"
+        )
         raise TaskError(
             f"{where}: link {link!r} has <inertia {shown}>, whose principal moments "
-            f"{a:.6g}, {b:.6g}, {c:.6g} kg·m² {problem}: no body has that inertia"
+            f"{a:.6g}, {b:.6g}, {c:.6g} kg·m² {problem}: no body has that inertia{hint}"
         )
     return mass, any(v != 0.0 for v in values.values())
 

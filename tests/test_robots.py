@@ -528,5 +528,23 @@ def test_a_mimic_joint_is_refused_unless_fixed():
     assert robots.load(path, fixed_joints=fingers).urdf_path == robot.urdf_path  # one copy
     with pytest.raises(UnknownNameError, match=r"unknown joint 'finger'.*in fixed_joints"):
         robots.load(path, fixed_joints=["finger"])
-    with pytest.raises(TaskError, match="fixed_joints applies to a robot loaded from a file"):
+    with pytest.raises(TaskError, match="fixed_joints and repair_inertia apply to a robot loaded"):
         robots.load("arm6", fixed_joints=["base_yaw"])
+
+
+def test_an_impossible_inertia_is_refused_or_repaired_and_reported():
+    """PyBullet's xArm6 has two links whose principal moments break the triangle inequality (as
+    CAD exports often do): refused, naming the link and the way out; with repair_inertia=True the
+    two smaller moments are raised, each repair named, and every simulator simulates the copy."""
+    import pybullet_data
+
+    from taskstack.check import check_robot
+    from taskstack.errors import ModelRepairWarning
+
+    path = Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf"
+    with pytest.raises(TaskError, match=r"link 'link2'.*triangle inequality.*repair_inertia=True"):
+        robots.load(path)
+    with pytest.warns(ModelRepairWarning, match=r"link 'link2'.*× 1\.007.*link 'link3'"):
+        robot = robots.load(path, repair_inertia=True)
+    assert robot.urdf_path != path.resolve()
+    assert check_robot(robot, states=2).passed
