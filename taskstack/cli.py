@@ -41,6 +41,7 @@ def _run(args: argparse.Namespace) -> int:
         args.robot or registry().scenarios.get_obj(args.scenario).robot,
         tool_frame=args.tool,
         fixed_joints=args.fix,
+        repair_inertia=args.repair_inertia,
     )
     out = None if args.out is None else args.out / f"{args.scenario}-{robot.name}-{args.sim}"
     result = run_scenario(
@@ -80,8 +81,10 @@ def _faults(args: argparse.Namespace) -> object:
 
 def _check(args: argparse.Namespace) -> int:
     from taskstack.check import check_robot
+    from taskstack.robots import load
 
-    report = check_robot(args.robot, simulators=args.sim or None, states=args.states)
+    robot = load(args.robot, fixed_joints=args.fix, repair_inertia=args.repair_inertia)
+    report = check_robot(robot, simulators=args.sim or None, states=args.states)
     print(report.table())
     return 0 if report.passed else 1
 
@@ -125,6 +128,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="JOINT",
         help="a joint of a URDF file to make fixed (a gripper finger, a mimic joint); repeat",
     )
+    run.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        help="repair a URDF file's impossible inertias (reported) instead of refusing it",
+    )
     run.add_argument("--dynamics", default="pinocchio", help="controller dynamics backend")
     run.add_argument("--duration", type=float, default=None, help="seconds (default: scenario's)")
     run.add_argument(
@@ -160,6 +168,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--sim", action="append", default=[], help="a simulator to check (default: every one)"
     )
     check.add_argument("--states", type=int, default=5, help="random states (default 5)")
+    check.add_argument("--fix", action="append", default=[], metavar="JOINT", help="as for run")
+    check.add_argument("--repair-inertia", action="store_true", help="as for run")
     check.set_defaults(handler=_check)
     listing = commands.add_parser("list", help="list what is registered, and the plugins")
     listing.set_defaults(handler=_list)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +125,17 @@ def test_run_takes_a_urdf_path_and_a_tool_frame(tmp_path, capsys):
     assert metrics["robot"] == "ur3" and "pose:wrist_3_link" in metrics["tasks"]
     assert main(["run", "pose_step", "--robot", "no-such-arm", "--quiet"]) == 2
     assert "or give the path of a URDF file" in capsys.readouterr().err
+
+
+def test_check_and_run_fix_joints_and_repair_inertias(capsys):
+    import pybullet_data
+
+    data = Path(pybullet_data.getDataPath())
+    panda = str(data / "franka_panda" / "panda.urdf")
+    assert main(["check", panda, "--sim", "integrator", "--states", "1"]) == 2  # mimic: refused
+    assert "mimics joint 'panda_finger_joint1'" in capsys.readouterr().err
+    fingers = ["--fix", "panda_finger_joint1", "--fix", "panda_finger_joint2"]
+    assert main(["check", panda, *fingers, "--sim", "integrator", "--states", "1"]) == 0
+    xarm6 = str(data / "xarm" / "xarm6_robot.urdf")
+    with pytest.warns(UserWarning, match="inertia tensors repaired"):
+        assert main(["check", xarm6, "--repair-inertia", "--sim", "mujoco", "--states", "1"]) == 0
