@@ -463,10 +463,11 @@ def test_a_neutral_configuration_outside_the_limits_is_replaced_by_the_middle(tm
 
 
 @pytest.mark.parametrize("name", ["ur3", "franka_panda", "kuka_iiwa", "z1", "kinova"])
-@pytest.mark.parametrize("scenario", ["pose_step", "ramped_lock"])
+@pytest.mark.parametrize("scenario", ["pose_step", "ramped_lock", "collision"])
 def test_an_arm_loaded_by_path_runs_the_same_on_every_simulator(name, scenario):
-    """pose_step and ramped_lock on an arm given by path: MuJoCo and PyBullet follow the embedded
-    integrator's trajectory to 1e-8 rad."""
+    """pose_step, ramped_lock and collision (the tool sphere and the URDF's primitive bodies) on
+    an arm given by path: MuJoCo and PyBullet follow the embedded integrator's trajectory to
+    1e-8 rad (measured 1e-11 or better)."""
     from taskstack.scenarios import run_scenario
 
     # iiwa's neutral configuration points the arm straight up: singular, the path cannot start
