@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from taskstack.errors import TaskstackError
+from taskstack.errors import TaskstackError, ValueRangeError
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
 from taskstack.simulation import ReportsDynamics
@@ -106,9 +106,15 @@ def check_robot(
     step_atol: float = STEP_ATOL,
 ) -> ParityReport:
     """The parity of every simulator (default: every registered one) with the controller's model
-    of ``robot`` (:func:`taskstack.robots.load`), at ``states`` random states."""
+    of ``robot`` (:func:`taskstack.robots.load`), at ``states`` (≥ 1) random states. A, b, g are
+    compared relative to the largest entry of each, or of A (N·m per rad/s²) where that is larger
+    (b or g may vanish: a base joint, a horizontal arm)."""
     from taskstack.plugins import registry
 
+    if isinstance(states, bool) or not isinstance(states, int) or states < 1:
+        raise ValueRangeError(
+            f"states must be an int >= 1 (random states to check), got {states!r}"
+        )
     description = load_robot(robot)
     reg = registry()
     dynamics = reg.dynamics.get_obj("pinocchio")(description)
@@ -166,12 +172,13 @@ def _check_one(
             if reports:
                 ours = dynamics.compute(q, dq)  # type: ignore[attr-defined]
                 theirs = sim.dynamics_terms(q, dq)
+                torque = float(np.abs(ours.mass_matrix).max())  # A · 1 rad/s²: a torque scale
                 for key, mine, other in (
                     ("A", ours.mass_matrix, theirs.mass_matrix),
                     ("b", ours.bias, theirs.bias),
                     ("g", ours.gravity, theirs.gravity),
                 ):
-                    scale = max(float(np.abs(mine).max()), 1e-12)
+                    scale = max(float(np.abs(mine).max()), torque, 1e-12)
                     errors[key] = max(errors[key], float(np.abs(other - mine).max()) / scale)
             sim.reset(q, dq)
             after = sim.step(tau)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,7 +73,9 @@ def load(
     Args:
         robot: ``"panda"``, ``"path/to/arm.urdf"``, or a RobotDescription.
         tool_frame: the end-effector frame; default the registered robot's, or for a file the
-            deepest link reached from the last movable joint through fixed joints.
+            deepest link named like one (``tcp``, ``tool``, ``grasp``, ``end_effector``, ``eef``,
+            ``ee``, ``flange``), else the last link after the last movable joint before the tree
+            branches.
         home_q: a configuration (n,), rad; default the registered robot's, or for a file the
             neutral configuration (0) clipped into the joint limits.
         package_dirs: directories against which ``package://`` mesh URIs resolve; default for a
@@ -94,7 +97,8 @@ def load(
     elif isinstance(robot, str) and robot in registry().robots:
         description = registry().robots.get_obj(robot)
     elif isinstance(robot, (str, os.PathLike)) and (
-        Path(robot).suffix.lower() in URDF_SUFFIXES + MJCF_SUFFIXES or Path(robot).exists()
+        Path(robot).expanduser().suffix.lower() in URDF_SUFFIXES + MJCF_SUFFIXES
+        or Path(robot).expanduser().exists()
     ):
         return from_urdf(
             robot,
@@ -113,18 +117,24 @@ def load(
             f"a robot is a registered name, a path to a URDF file or a RobotDescription, "
             f"got {robot!r}"
         )
-    if fixed_joints or repair_inertia:
+    if _names("fixed_joints", fixed_joints) or repair_inertia:
         raise TaskError(
             f"fixed_joints and repair_inertia apply to a robot loaded from a file; "
             f"{description.name!r} is a description already (load its URDF by path)"
         )
     changes: dict[str, object] = {}
-    if tool_frame is not None:
-        changes["tool_frame"] = tool_frame
-    if home_q is not None:
-        changes["home_q"] = home_q
+    if tool_frame is not None or home_q is not None:
+        from taskstack.urdf import read_urdf
+
+        tree = read_urdf(description.urdf_path, f"robot {description.name!r}")
+        if tool_frame is not None:
+            if tool_frame not in tree.frames():
+                raise UnknownNameError("tool frame", tool_frame, tuple(tree.frames()))
+            changes["tool_frame"] = tool_frame
+        if home_q is not None:
+            changes["home_q"] = _checked_home(home_q, tree, description.urdf_path)
     if package_dirs is not None:
-        changes["package_dirs"] = tuple(Path(d) for d in package_dirs)
+        changes["package_dirs"] = _paths(package_dirs)
     return dataclasses.replace(description, **changes) if changes else description
 
 
@@ -142,7 +152,8 @@ def from_urdf(
     :func:`load` (``name``: the URDF's ``<robot name>``)."""
     from taskstack.urdf import read_urdf
 
-    file = Path(path)
+    file = Path(path).expanduser()
+    fixed_joints = _names("fixed_joints", fixed_joints)
     if file.suffix.lower() in MJCF_SUFFIXES:
         raise TaskError(
             f"{file}: MJCF robots are not supported yet (every backend reads the robot's URDF); "
@@ -152,7 +163,7 @@ def from_urdf(
         raise TaskError(f"robot file {file} does not exist (or is not a file)")
     file = file.resolve()
     label = f"robot file {file.name!r}"
-    dirs = tuple(file.parents) if package_dirs is None else tuple(Path(d) for d in package_dirs)
+    dirs = tuple(file.parents) if package_dirs is None else _paths(package_dirs)
     source = file
     if fixed_joints or repair_inertia:
         file = _variant(file, tuple(fixed_joints), repair_inertia, dirs, label)
@@ -168,17 +179,12 @@ def from_urdf(
         lower = np.array([j.lower for j in tree.movable])
         upper = np.array([j.upper for j in tree.movable])
         bounded = np.isfinite(lower) & np.isfinite(upper)
-        middle = np.where(
-            bounded, 0.5 * (np.where(bounded, lower, 0) + np.where(bounded, upper, 0)), 0.0
-        )
-        home = np.where((lower <= 0.0) & (upper >= 0.0), 0.0, middle)
+        middle = 0.5 * (np.where(bounded, lower, 0.0) + np.where(bounded, upper, 0.0))
+        # 0 when the range holds it, else the middle of a bounded range, else the finite bound
+        home = np.where(bounded, middle, np.clip(0.0, lower, upper))
+        home = np.where((lower <= 0.0) & (upper >= 0.0), 0.0, home)
     else:
-        home = np.array(home_q, dtype=float)
-        if home.shape != (len(tree.movable),):
-            raise TaskError(
-                f"home_q must have shape ({len(tree.movable)},) for the joints "
-                f"{list(tree.joint_names)} of {file.name}, got {home.shape}"
-            )
+        home = _checked_home(home_q, tree, file)
     return RobotDescription(
         name=name or tree.name or file.stem,
         urdf_path=file,
@@ -243,42 +249,106 @@ def _repair_inertias(root: object) -> list[str]:
         inertia = link.find("inertial/inertia")
         if inertia is None:
             continue
-        v = {k: float(inertia.get(k, "0")) for k in keys}
+        try:
+            v = {k: float(inertia.get(k, "0")) for k in keys}
+        except ValueError:
+            continue  # not numbers: the reader's error names them
+        if not all(np.isfinite(list(v.values()))):
+            continue
         tensor = np.array(
             [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
              [v["ixz"], v["iyz"], v["izz"]]]
         )  # fmt: skip
         moments, axes = np.linalg.eigh(tensor)
-        if moments[0] < 0.0 or moments[0] + moments[1] >= moments[2]:
-            continue  # fine, or not a matter of a few %: left to the reader's error
-        factor = moments[2] * (1.0 + _REPAIR_MARGIN) / (moments[0] + moments[1])
+        largest = float(moments[2])
+        if largest <= 0.0 or moments[0] < -1e-9 * largest:
+            continue  # zero, or not positive semi-definite: left to the reader's error
+        moments = np.maximum(moments, 0.0)  # round-off below 0
+        if moments[0] + moments[1] >= largest:
+            continue
         repaired = moments.copy()
-        repaired[:2] *= factor
+        if moments[0] + moments[1] > 0.0:
+            factor = largest * (1.0 + _REPAIR_MARGIN) / (moments[0] + moments[1])
+            repaired[:2] *= factor
+            change = f"the two smaller × {factor:.6g}"
+        else:  # a rod: the two smaller become half the largest each
+            repaired[:2] = 0.5 * largest * (1.0 + _REPAIR_MARGIN)
+            change = "the two smaller set to half the largest"
         fixed = axes @ np.diag(repaired) @ axes.T
         for key, (i, j) in zip(keys, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), strict=True):
             inertia.set(key, repr(float(fixed[i, j])))
         repairs.append(
             f"link {link.get('name')!r}: principal moments {moments[0]:.6g}, {moments[1]:.6g}, "
-            f"{moments[2]:.6g} kg·m² → the two smaller × {factor:.6g}"
+            f"{moments[2]:.6g} kg·m² → {change}"
         )
     return repairs
 
 
+def _checked_home(home_q: object, tree: object, file: Path) -> np.ndarray:
+    """``home_q`` as finite angles (n,) inside the joint limits of ``tree``; TaskError else."""
+    joints = tree.movable  # type: ignore[attr-defined]
+    try:
+        home = np.array(home_q, dtype=float)
+    except (TypeError, ValueError):
+        home = np.full(1, np.nan) if np.ndim(home_q) else np.array(np.nan)
+    if home.shape != (len(joints),) or not np.all(np.isfinite(home)):
+        raise TaskError(
+            f"home_q must be {len(joints)} finite numbers (rad, m) for the joints "
+            f"{[j.name for j in joints]} of {file.name}, got {home_q!r}"
+        )
+    for j, value in zip(joints, home, strict=True):
+        if not j.lower <= value <= j.upper:
+            raise TaskError(
+                f"home_q[{j.name!r}] = {value:g} is outside the joint's limits "
+                f"[{j.lower:g}, {j.upper:g}] in {file.name}"
+            )
+    return home
+
+
+def _names(what: str, value: object) -> tuple[str, ...]:
+    """A sequence of names (a single string is one name)."""
+    if isinstance(value, str):
+        return (value,)
+    try:
+        names = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise TaskError(f"{what} must be a sequence of joint names, got {value!r}") from None
+    if not all(isinstance(n, str) for n in names):
+        raise TaskError(f"{what} must be a sequence of joint names, got {value!r}")
+    return names
+
+
+def _paths(value: object) -> tuple[Path, ...]:
+    """Directories: one path, or a sequence of them."""
+    if isinstance(value, (str, os.PathLike)):
+        return (Path(value).expanduser(),)
+    return tuple(Path(p).expanduser() for p in value)  # type: ignore[union-attr]
+
+
+#: Link names that say "end effector", by preference (matched as words or word parts).
+TOOL_NAMES = ("tcp", "tool", "grasp", "end_effector", "eef", "ee", "flange")
+
+
 def _last_frame(tree: object) -> str:
-    """The deepest link reached from the child of the last movable joint through fixed joints
-    (the last of them in depth-first order when several are as deep)."""
+    """The default tool frame: the deepest link whose name says it is one (:data:`TOOL_NAMES`,
+    in that order of preference); else, from the child of the last movable joint down through
+    fixed joints, the last link before the tree branches (a gripper's base, not a finger)."""
+    depth = {tree.root: 0}  # type: ignore[attr-defined]
+    for joint in tree.joints:  # type: ignore[attr-defined]  (depth first: parents come first)
+        depth[joint.child] = depth[joint.parent] + 1
+    for word in TOOL_NAMES:
+        pattern = re.compile(rf"(^|[^a-z]){word}", re.IGNORECASE)  # a word that starts so
+        matches = [link for link in depth if pattern.search(link) and link != tree.root]  # type: ignore[attr-defined]
+        if matches:
+            return max(matches, key=lambda link: depth[link])
     children: dict[str, list[str]] = {}
     for joint in tree.joints:  # type: ignore[attr-defined]
         if joint.type == "fixed":
             children.setdefault(joint.parent, []).append(joint.child)
-    best, best_depth = tree.movable[-1].child, 0  # type: ignore[attr-defined]
-    stack = [(best, 0)]
-    while stack:
-        link, depth = stack.pop(0)
-        if depth >= best_depth:
-            best, best_depth = link, depth
-        stack.extend((child, depth + 1) for child in children.get(link, ()))
-    return best
+    link = tree.movable[-1].child  # type: ignore[attr-defined]
+    while len(children.get(link, ())) == 1:
+        link = children[link][0]
+    return link
 
 
 def names() -> list[str]:

@@ -331,7 +331,8 @@ def write_variant(
     user = os.getuid() if hasattr(os, "getuid") else "user"
     folder = Path(tempfile.gettempdir()) / f"taskstack-robots-{user}"
     folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-    path = folder / f"{robot_name}-{digest}.urdf"
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in robot_name) or "robot"
+    path = folder / f"{safe}-{digest}.urdf"
     try:
         current = path.read_text(encoding="utf-8") if path.is_file() else None
     except (OSError, UnicodeDecodeError):
@@ -379,6 +380,11 @@ def _parse_joint(element: ET.Element, links: dict[str, UrdfLink], where: str) ->
         axis = _axis(axis_el.get("xyz", "1 0 0"), name, where)
     limit = element.find("limit")
     lower, upper, effort, velocity = -math.inf, math.inf, math.inf, math.inf
+    if kind in ("revolute", "prismatic") and limit is None:
+        raise TaskError(
+            f"{where}: joint {name!r} ({kind}) has no <limit>; a URDF {kind} joint needs one "
+            "(lower, upper, effort, velocity), or make it continuous"
+        )
     if kind in MOVABLE_TYPES and limit is not None:
         effort = _limit_value(limit, "effort", math.inf, name, where)
         velocity = _limit_value(limit, "velocity", math.inf, name, where)

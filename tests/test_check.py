@@ -90,3 +90,46 @@ def test_a_massless_link_on_a_joint_gets_one_rule_on_every_simulator(tmp_path):
         "link 'mid': no mass in the URDF, on a joint" in c for c in rows["mujoco"].normalisation
     )
     assert any("link 'mid': no <inertial>" in c for c in rows["pybullet"].normalisation)
+
+
+def _chain(tmp_path, name: str, mid: str, axis: str = "0 1 0", joints: int = 2) -> Path:
+    urdf = tmp_path / f"{name}.urdf"
+    second = (
+        f'<joint name="j2" type="revolute"><parent link="mid"/><child link="arm"/>'
+        f'<origin xyz="0 0 0.1"/><axis xyz="{axis}"/>'
+        '<limit lower="-2" upper="2" effort="10" velocity="2"/></joint>'
+    )
+    urdf.write_text(
+        f"""<robot name="{name}"><link name="base"/>{mid}
+  <link name="arm"><inertial><mass value="1"/><origin xyz="0.2 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="{"mid" if joints == 2 else "arm"}"/>
+    <axis xyz="0 0 1"/><limit lower="-2" upper="2" effort="10" velocity="2"/></joint>
+  {second if joints == 2 else ""}</robot>"""
+    )
+    return urdf
+
+
+def test_review_cases_of_the_check(tmp_path):
+    """A non-unit joint axis (PyBullet stepped it scaled: now a unit-axis copy, reported); a point
+    mass and a zero-mass rotor on a joint (MuJoCo refused them); a one-joint robot whose b is 0
+    (every simulator failed on round-off); states < 1 refused."""
+    from taskstack.errors import ValueRangeError
+
+    axis = check_robot(_chain(tmp_path, "axis", '<link name="mid"/>', "0.3 0.5 0.8"), states=2)
+    assert axis.passed, axis.table()
+    pybullet = next(s for s in axis.simulators if s.simulator == "pybullet")
+    assert any("joint 'j2': axis of length" in line for line in pybullet.normalisation)
+
+    def mid(mass: str, i: str) -> str:
+        inertia = f'ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"'
+        return f'<link name="mid"><inertial><mass value="{mass}"/><inertia {inertia}/></inertial></link>'
+
+    point, rotor = mid("0.5", "0"), mid("0", "0.01")
+    for name, mid in (("point", point), ("rotor", rotor)):
+        report = check_robot(_chain(tmp_path, name, mid), states=2)
+        assert report.passed, report.table()
+    one = check_robot(_chain(tmp_path, "one", "", joints=1), states=2)
+    assert one.passed, one.table()
+    with pytest.raises(ValueRangeError, match="states must be an int >= 1"):
+        check_robot("arm6", states=0)

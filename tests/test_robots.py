@@ -437,7 +437,7 @@ def test_load_a_urdf_by_path_with_defaults_and_overrides():
     assert moved.home_q[0] == 0.1 and moved.tool_frame == "tool0"
     with pytest.raises(UnknownNameError, match=r"unknown tool frame 'flange'.*'tool0'"):
         robots.load(path, tool_frame="flange")
-    with pytest.raises(TaskError, match=r"home_q must have shape \(6,\)"):
+    with pytest.raises(TaskError, match=r"home_q must be 6 finite numbers"):
         robots.load(path, home_q=[0.0] * 5)
     with pytest.raises(UnknownNameError, match="or give the path of a URDF file"):
         robots.load("ur10")
@@ -549,3 +549,83 @@ def test_an_impossible_inertia_is_refused_or_repaired_and_reported():
         robot = robots.load(path, repair_inertia=True)
     assert robot.urdf_path != path.resolve()
     assert check_robot(robot, states=2).passed
+
+
+def test_load_checks_its_inputs_and_the_review_cases(tmp_path, monkeypatch):
+    """Regressions from a review: inputs checked with specific errors, ~ expanded, a registered
+    robot's overrides checked, a half-bounded joint's home inside its range, grippers' tool frames
+    by name, names with slashes in copies."""
+    path = _foreign_urdfs()["ur10"]
+    for bad, match in (
+        (dict(home_q=["a"] * 6), "home_q must be 6 finite numbers"),
+        (dict(home_q=[float("nan")] * 6), "home_q must be 6 finite numbers"),
+        (dict(home_q=[0.0, 9.0, 0, 0, 0, 0]), r"home_q\['shoulder_lift_joint'\] = 9 is outside"),
+    ):
+        with pytest.raises(TaskError, match=match):
+            robots.load(path, **bad)
+    assert robots.load(path, package_dirs=str(tmp_path)).package_dirs == (tmp_path,)
+    with pytest.raises(UnknownNameError, match="unknown joint 'j_b'"):
+        robots.load(path, fixed_joints="j_b")  # one name, not its letters
+    with pytest.raises(UnknownNameError, match="unknown tool frame 'nope'"):
+        robots.load("arm6", tool_frame="nope")
+    with pytest.raises(TaskError, match="home_q must be 6 finite numbers"):
+        robots.load("arm6", home_q=[0.0, 0.0])
+    monkeypatch.setenv("HOME", str(tmp_path))
+    (tmp_path / "ur10.urdf").write_text(path.read_text())
+    assert robots.load("~/ur10.urdf", package_dirs=path.parents).name == "ur10"
+    half = tmp_path / "half.urdf"
+    half.write_text(
+        """<robot name="my/arm"><link name="base"/>
+  <link name="slider"><inertial><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="p" type="prismatic"><parent link="base"/><child link="slider"/><axis xyz="0 0 1"/>
+    <limit lower="0.2" upper="1e308" effort="10" velocity="2"/></joint>
+</robot>"""
+    )
+    robot = robots.load(half)
+    assert robot.home_q.tolist() == [0.2]  # 0 clipped into [0.2, ∞)
+    from taskstack.faults import Faults
+
+    assert Faults(mass_scale=1.1).simulated(robot).urdf_path.is_file()  # "my/arm" in a file name
+    assert robots.load(_foreign_urdfs()["kinova"]).tool_frame == "j2s6s200_end_effector"
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    assert robots.load(_foreign_urdfs()["franka_panda"], fixed_joints=fingers).tool_frame == (
+        "panda_grasptarget"
+    )
+    nolimit = tmp_path / "nolimit.urdf"
+    nolimit.write_text(half.read_text().replace(
+        '<limit lower="0.2" upper="1e308" effort="10" velocity="2"/>', ""
+    ))  # fmt: skip
+    with pytest.raises(TaskError, match=r"joint 'p' \(prismatic\) has no <limit>"):
+        robots.load(nolimit)
+
+
+def test_repair_inertia_review_cases(tmp_path):
+    """A rod (two zero moments), round-off below 0, and non-numbers: repaired, repaired, and the
+    reader's own error."""
+    import warnings
+
+    def arm(inertia: str) -> Path:
+        urdf = tmp_path / f"arm{len(list(tmp_path.iterdir()))}.urdf"
+        urdf.write_text(
+            f"""<robot name="rod"><link name="base"/>
+  <link name="l1"><inertial><mass value="1"/><inertia {inertia}/></inertial></link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="2"/></joint></robot>"""
+        )
+        return urdf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rod = robots.load(
+            arm('ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.01"'), repair_inertia=True
+        )
+        assert robots.load(rod.urdf_path).name == "rod"  # the copy reads without error
+        c, s_ = np.cos(0.3), np.sin(0.3)
+        R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+        T = (R @ np.diag([0.0, 0.004, 0.01]) @ R.T).tolist()
+        text = (f'ixx="{T[0][0]!r}" ixy="{T[0][1]!r}" ixz="0" iyy="{T[1][1]!r}" iyz="0" '
+                f'izz="{T[2][2]!r}"')  # fmt: skip
+        robots.load(arm(text), repair_inertia=True)
+    with pytest.raises(TaskError, match="not finite numbers"):
+        robots.load(arm('ixx="abc" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"'), repair_inertia=True)

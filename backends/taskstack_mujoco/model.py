@@ -184,14 +184,22 @@ def build_model(
     changes = list(dropped)
     try:
         spec = mj.MjSpec.from_string(text)
-        massless = {link.name for link in tree.links if link.mass == 0.0 and not link.has_inertia}
+        links = {link.name: link for link in tree.links}
         for body in spec.bodies:
-            if body.name in massless and len(body.joints):
+            link = links.get(body.name)
+            if link is None or not len(body.joints):
+                continue
+            if link.mass == 0.0:
                 body.mass = MASSLESS_BODY[0]
-                body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
                 changes.append(
                     f"link {body.name!r}: no mass in the URDF, on a joint; MuJoCo, which needs "
-                    f"one, gets {MASSLESS_BODY[0]:g} kg, {MASSLESS_BODY[1]:g} kg·m²"
+                    f"one, gets {MASSLESS_BODY[0]:g} kg"
+                )
+            if not link.has_inertia:
+                body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
+                changes.append(
+                    f"link {body.name!r}: no inertia in the URDF, on a joint; MuJoCo, which needs "
+                    f"one, gets {MASSLESS_BODY[1]:g} kg·m²"
                 )
         model = spec.compile()
     except ValueError as exc:

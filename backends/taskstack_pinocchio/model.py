@@ -27,7 +27,10 @@ def build_model(robot: RobotDescription) -> pin.Model:
     """
     label = f"robot {robot.name!r}"
     tree = read_urdf(robot.urdf_path, label)
-    model = pin.buildModelFromUrdf(str(robot.urdf_path))
+    try:
+        model = pin.buildModelFromUrdf(str(robot.urdf_path))
+    except ValueError as exc:
+        raise TaskError(f"{label}: Pinocchio cannot read {robot.urdf_path}: {exc}") from None
     multi = [
         model.names[j]
         for j in range(1, model.njoints)

@@ -97,6 +97,7 @@ class PybulletSimulator:
     ) -> None:
         self._dt = as_positive("dt", dt)
         tree = read_urdf(robot.urdf_path, f"robot {robot.name!r}")
+        robot, unit_axes = _with_unit_axes(robot, tree)
         pybullet, bullet_client = _import_pybullet()
         self._pb = pybullet
         self._name = robot.name
@@ -111,6 +112,7 @@ class PybulletSimulator:
             self._client.disconnect()
             raise
         self._closed = False
+        self.normalisation = (*unit_axes, *self.normalisation)
         self.reset(np.array(robot.home_q, dtype=float))
 
     def _load(self, robot: RobotDescription, tree: UrdfTree) -> int:
@@ -312,3 +314,29 @@ class PybulletSimulator:
                 "this PyBullet simulator is closed; build a new one with "
                 "registry().simulators.get_obj('pybullet')(robot, dt)"
             )
+
+
+def _with_unit_axes(robot: RobotDescription, tree: UrdfTree) -> tuple[RobotDescription, list[str]]:
+    """``robot`` with every movable joint's axis of unit length (a URDF copy) and one line per
+    axis changed: Bullet steps a joint about a non-unit axis as if its speed were scaled (its
+    inverse dynamics normalises it; Pinocchio and MuJoCo do too)."""
+    import dataclasses
+    import xml.etree.ElementTree as ET
+
+    from taskstack.urdf import read_urdf_text, write_variant
+
+    long = [j for j in tree.movable if abs(math.hypot(*j.axis) - 1.0) > 1e-12]
+    if not long:
+        return robot, []
+    root = ET.fromstring(read_urdf_text(robot.urdf_path))
+    changes = []
+    for element in root.findall("joint"):
+        joint = next((j for j in long if j.name == element.get("name")), None)
+        axis = None if joint is None else element.find("axis")
+        if axis is None:
+            continue
+        length = math.hypot(*joint.axis)
+        axis.set("xyz", " ".join(repr(c / length) for c in joint.axis))
+        changes.append(f"joint {joint.name!r}: axis of length {length:.6g} made unit (Bullet)")
+    path = write_variant(robot.name, robot.urdf_path, root, robot.package_dirs)
+    return dataclasses.replace(robot, urdf_path=path), changes

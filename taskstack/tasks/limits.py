@@ -76,7 +76,8 @@ class JointLimits(TaskGroup):
         upper = per_joint("upper", self._upper_spec, model, model.position_upper)
         buffer = per_joint("buffer", self._buffer_spec, model, np.full(n, DEFAULT_BUFFER))
         if self.joints is None:
-            names = [j for i, j in enumerate(model.joint_names) if np.isfinite(lower[i] + upper[i])]
+            finite = np.isfinite(lower) & np.isfinite(upper)
+            names = [j for i, j in enumerate(model.joint_names) if finite[i]]
         else:
             names = list(self.joints)
         self._indices = np.array([model.joint_id(j) for j in names], dtype=int)
@@ -84,7 +85,7 @@ class JointLimits(TaskGroup):
         self.lower, self.upper, self.buffer = lower, upper, buffer
         for i in self._indices:
             joint = model.joint_names[i]
-            if not np.isfinite(lower[i] + upper[i]):
+            if not (np.isfinite(lower[i]) and np.isfinite(upper[i])):
                 raise ValueRangeError(
                     f"joint {joint!r} has no finite limits; give lower= and upper="
                 )
