@@ -182,7 +182,7 @@ class Controller:
         SingularFilter; :data:`~taskstack.singularity.AUTO_FILTER` (σ in units of each task's
         typical smallest σ) when it is ``"auto"`` and a task of it handles singularities; None."""
         level = self.stack.level(level)
-        if _automatic(level):
+        if self._scales_of(level) is not None:  # cached while the level's tasks stay the same
             return AUTO_FILTER
         return level.singular if isinstance(level.singular, SingularFilter) else None
 

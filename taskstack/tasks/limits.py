@@ -117,21 +117,7 @@ class JointLimits(TaskGroup):
             np.where(distance < beta, 0.5 * (1.0 + np.cos(np.pi * distance / beta)), 0.0),
         )
         command = self.kp * (edge - q) - self.kv * dq
-        error = edge - q
-        return [
-            TaskPart(
-                name,
-                row,
-                self._zero,
-                command[j : j + 1],
-                float(h[j]),
-                error[j : j + 1],
-                q[j : j + 1],
-                edge[j : j + 1],
-                ("rad",),
-            )
-            for j, (name, row) in enumerate(zip(self._names, self._rows, strict=True))
-        ]
+        return _joint_parts(self._names, self._rows, self._zero, command, h, q, edge, "rad")
 
 
 #: Where the velocity-limit buffer starts, as a fraction of each joint's velocity limit.
@@ -203,21 +189,36 @@ class JointVelocityLimits(TaskGroup):
         h = 0.5 - 0.5 * np.cos(np.pi * s)  # cosine_step, vectorised
         edge = np.where(dq < 0.0, -inner, inner)
         command = self.kd * (edge - dq)
-        error = edge - dq
-        return [
-            TaskPart(
-                name,
-                row,
-                self._zero,
-                command[j : j + 1],
-                float(h[j]),
-                error[j : j + 1],
-                dq[j : j + 1],
-                edge[j : j + 1],
-                ("rad/s",),
-            )
-            for j, (name, row) in enumerate(zip(self._names, self._rows, strict=True))
-        ]
+        return _joint_parts(self._names, self._rows, self._zero, command, h, dq, edge, "rad/s")
+
+
+def _joint_parts(
+    names: Sequence[str],
+    rows: Sequence[np.ndarray],
+    zero: np.ndarray,
+    command: np.ndarray,
+    h: np.ndarray,
+    x: np.ndarray,
+    target: np.ndarray,
+    unit: str,
+) -> list[TaskPart]:
+    """One 1-D part per guarded joint j: row e_jᵀ, no drift, command[j], h[j], error
+    ``target − x``, coordinates x[j] (``unit``) and their target."""
+    error = target - x
+    return [
+        TaskPart(
+            name,
+            row,
+            zero,
+            command[j : j + 1],
+            float(h[j]),
+            error[j : j + 1],
+            x[j : j + 1],
+            target[j : j + 1],
+            (unit,),
+        )
+        for j, (name, row) in enumerate(zip(names, rows, strict=True))
+    ]
 
 
 def _joint_names(joints: Sequence[str] | None) -> tuple[str, ...] | None:
