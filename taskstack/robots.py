@@ -34,6 +34,9 @@ class RobotDescription:
         home_q: a comfortable, non-singular configuration (n,), rad.
         package_dirs: directories against which ``package://`` URIs resolve (meshes).
         summary: one line for ``taskstack list``.
+        srdf_path: the robot's SRDF (MoveIt's semantic description), if it has one: its
+            ``<disable_collisions>`` say which self pairs need no check
+            (:func:`taskstack.collision.robot_geometry`).
     """
 
     name: str
@@ -42,12 +45,18 @@ class RobotDescription:
     home_q: np.ndarray
     package_dirs: tuple[Path, ...] = field(default=())
     summary: str = ""
+    srdf_path: Path | None = None
 
     def __post_init__(self) -> None:
         path = Path(self.urdf_path)
         if not path.is_file():
             raise TaskError(f"robot {self.name!r}: URDF not found at {path}")
         object.__setattr__(self, "urdf_path", path.resolve())
+        if self.srdf_path is not None:
+            srdf = Path(self.srdf_path).expanduser()
+            if not srdf.is_file():
+                raise TaskError(f"robot {self.name!r}: SRDF not found at {srdf}")
+            object.__setattr__(self, "srdf_path", srdf.resolve())
         home = np.array(self.home_q, dtype=float)
         home.setflags(write=False)
         object.__setattr__(self, "home_q", home)
@@ -66,6 +75,7 @@ def load(
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     fixed_joints: Sequence[str] = (),
     repair_inertia: bool = False,
+    srdf: str | os.PathLike[str] | None = None,
 ) -> RobotDescription:
     """A robot description: a registered robot's name, the path of a URDF file, or a
     RobotDescription (returned as is, but for the overrides).
@@ -86,6 +96,8 @@ def load(
             principal moment above the sum of the others, as CAD exports often have by a few %)
             gets its two smaller moments raised to match, in a copy every backend loads; each
             repair is named in a ModelRepairWarning. Default: such a file is refused.
+        srdf: the robot's SRDF (self-collision pairs to skip); default the registered robot's,
+            or for a file ``<name>.srdf`` beside it or in ``../srdf/`` (ROS's layout), if there.
 
     Raises UnknownNameError (listing the registered robots) for a name that is neither registered
     nor a file, TaskError for a file taskstack cannot read (naming the file and the fault).
@@ -107,6 +119,7 @@ def load(
             package_dirs=package_dirs,
             fixed_joints=fixed_joints,
             repair_inertia=repair_inertia,
+            srdf=srdf,
         )
     elif isinstance(robot, str):
         raise UnknownNameError(
@@ -135,6 +148,8 @@ def load(
             changes["home_q"] = _checked_home(home_q, tree, description.urdf_path)
     if package_dirs is not None:
         changes["package_dirs"] = _paths(package_dirs)
+    if srdf is not None:
+        changes["srdf_path"] = Path(srdf)
     return dataclasses.replace(description, **changes) if changes else description
 
 
@@ -147,6 +162,7 @@ def from_urdf(
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     fixed_joints: Sequence[str] = (),
     repair_inertia: bool = False,
+    srdf: str | os.PathLike[str] | None = None,
 ) -> RobotDescription:
     """The description of the fixed-base arm in the URDF file ``path``, with the defaults of
     :func:`load` (``name``: the URDF's ``<robot name>``)."""
@@ -193,7 +209,16 @@ def from_urdf(
         package_dirs=dirs,
         summary=f"{tree.name or file.stem} from {source}"
         + (f", fixed: {', '.join(fixed_joints)}" if fixed_joints else ""),
+        srdf_path=Path(srdf) if srdf is not None else _srdf_beside(source),
     )
+
+
+def _srdf_beside(urdf: Path) -> Path | None:
+    """``<stem>.srdf`` next to the URDF or in ``../srdf/`` (ROS's ``<pkg>/urdf``, ``<pkg>/srdf``)."""
+    for candidate in (urdf.with_suffix(".srdf"), urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"):
+        if candidate.is_file():
+            return candidate
+    return None
 
 
 def _variant(

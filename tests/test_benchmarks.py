@@ -69,3 +69,15 @@ def test_soak_script_runs_short(capsys):
         del sys.modules[spec.name]
     out = capsys.readouterr().out
     assert "soak: 1200 ticks" in out and "end / start: median" in out
+
+
+def test_the_collision_benchmark_runs():
+    """benchmarks/collision.py end to end on a few states (figures printed, none checked)."""
+    import subprocess
+
+    script = SCRIPT.parent / "collision.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--ticks", "5"], capture_output=True, text=True, check=True
+    )
+    assert "pairs given to coal per tick" in done.stdout
+    assert "task / every pair with derivatives" in done.stdout

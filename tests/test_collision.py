@@ -13,12 +13,13 @@ from taskstack.collision import (
     Box,
     Capsule,
     CollisionModel,
+    ConvexHull,
     FarPair,
     Obstacle,
     PairDistance,
     RobotBody,
     Sphere,
-    bodies_from_urdf,
+    robot_geometry,
 )
 from taskstack.errors import TaskError, UnknownFrameError, ValueRangeError
 from taskstack.plugins import registry
@@ -240,8 +241,10 @@ def test_capsule_against_a_box_in_penetration():
 
 # -- broad phase --------------------------------------------------------------------------------
 def test_far_pairs_cost_no_coal_call_and_are_absent(monkeypatch, arm6, dynamics):
-    """A pair whose bounding spheres are farther apart than the margin is never given to coal; its
-    block has h = 0, J = 0, no error; τ is exactly that of the stack without the group."""
+    """A pair whose bounding capsules are farther apart than the margin is never given to coal;
+    its block has h = 0, J = 0, no error; τ is exactly that of the stack without the group."""
+    from taskstack.collision.model import SEGMENT_SLACK
+
     calls = []
     original = coal.distance
 
@@ -265,7 +268,7 @@ def test_far_pairs_cost_no_coal_call_and_are_absent(monkeypatch, arm6, dynamics)
     pairs = task.collision_model.evaluate(state, task.broad_phase_margin)
     assert isinstance(pairs[0], FarPair) and isinstance(pairs[1], PairDistance)
     assert pairs[0].distance_lower_bound == pytest.approx(
-        np.linalg.norm(near_centre - [5.0, 5.0, 5.0]) - 0.14, abs=1e-9
+        np.linalg.norm(near_centre - [5.0, 5.0, 5.0]) - 0.14 - SEGMENT_SLACK, abs=1e-9
     )
     # in a controller: only the far obstacle → the group is exactly absent
     alone = CollisionAvoidance([RobotBody("tip", "tool0", Sphere(0.04))], [far])
@@ -295,30 +298,7 @@ def test_activation_command_and_logs_at_a_known_distance(arm6, dynamics):
     assert part.x_desired.tolist() == [pytest.approx(0.15)] and part.x_units == ("m",)
 
 
-# -- URDF bodies and errors ---------------------------------------------------------------------
-def test_bodies_from_urdf(arm6):
-    """arm6: every primitive; cylinders → capsules of the same radius and segment length, the box
-    → a capsule that holds its corners. UR5: meshes skipped and listed."""
-    urdf = bodies_from_urdf(arm6)
-    assert len(urdf.bodies) == 13 and urdf.skipped == ()
-    by_name = {b.name: b for b in urdf.bodies}
-    assert by_name["link2.1"].shape == Capsule(0.05, 0.4) and by_name["link2.1"].frame == "link2"
-    assert by_name["link5.0"].shape == Sphere(0.045)
-    box = by_name["link5.1"]  # <box size="0.07 0.07 0.06"/> at z = 0.03
-    corners = np.array(
-        [[x, y, z] for x in (-0.035, 0.035) for y in (-0.035, 0.035) for z in (0, 0.06)]
-    )
-    local = (corners - box.position_in_frame) @ box.rotation_in_frame  # in the capsule's axes
-    along = np.clip(local[:, 2], -box.shape.length / 2, box.shape.length / 2)
-    radial = np.linalg.norm(local - np.outer(along, [0, 0, 1]), axis=1)
-    assert np.all(radial <= box.shape.radius + 1e-12)
-    from taskstack.errors import CollisionGeometryWarning
-
-    with pytest.warns(CollisionGeometryWarning, match=r"did not become bodies.*base_link"):
-        ur5 = bodies_from_urdf(registry().robots.get_obj("ur5"))
-    assert any("base_link" in line and "<mesh>" in line for line in ur5.skipped)
-
-
+# -- errors ---------------------------------------------------------------------------------------
 def test_errors(dynamics):
     model = dynamics.model
     tip = RobotBody("tip", "tool0", Sphere(0.04))
@@ -333,8 +313,12 @@ def test_errors(dynamics):
         Capsule(0.1, 0.0)
     with pytest.raises(ValueRangeError, match="Box size must be three"):
         Box((0.1, 0.2))
-    with pytest.raises(TaskError, match="a robot body is a Sphere or a Capsule"):
-        RobotBody("slab", "tool0", Box((0.1, 0.1, 0.1)))  # type: ignore[arg-type]
+    with pytest.raises(TaskError, match="shape must be a Sphere, a Capsule, a Box or a Convex"):
+        RobotBody("slab", "tool0", (0.1, 0.1, 0.1))  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match=r"array \(k, 3\) of k ≥ 4 points"):
+        ConvexHull(np.zeros((3, 3)))
+    with pytest.raises(ValueRangeError, match="lie in a plane"):
+        ConvexHull([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0.5, 0.5, 0]])
     with pytest.raises(TaskError, match="without '~'"):
         Obstacle("a~b", Sphere(0.1))
     with pytest.raises(ValueRangeError, match="rotation matrix"):
@@ -386,7 +370,7 @@ def test_closed_loop_tool_passes_the_obstacle(arm6, dynamics):
 
     def stack(avoid):
         return lambda c: collision_stack(
-            c, avoid=avoid, urdf_bodies=False, path_start=start, path_duration=duration
+            c, avoid=avoid, robot_bodies=None, path_start=start, path_duration=duration
         )
 
     passing = run_scenario(
@@ -423,3 +407,87 @@ def test_task_arguments_are_checked():
         CollisionAvoidance([1])  # type: ignore[list-item]
     with pytest.raises(TaskError, match="self_pairs must"):
         CollisionAvoidance([], self_pairs=[1])  # type: ignore[list-item]
+
+
+# -- convex hulls -------------------------------------------------------------------------------
+def test_hull_pairs_against_finite_differences():
+    """The Panda's own geometry (link meshes as convex hulls, finger boxes) against a sphere, a
+    tilted box and a hull obstacle, and its SRDF self pairs, at random states near its home and
+    in penetration: J and drift against FD (hull witnesses on faces, edges and vertices)."""
+    description, dynamics = _dynamics("panda")
+    geometry = robot_geometry(description)
+    model = dynamics.model
+    fid = model.frame_id(description.tool_frame)
+    tool = dynamics.compute(description.home_q, np.zeros(7), (fid,)).frame(fid).position_in_world
+    tilt = Rotation.from_rotvec([0.2, -0.3, 0.1]).as_matrix()
+    rock = ConvexHull(np.random.default_rng(3).normal(scale=0.05, size=(12, 3)))
+    obstacles = [
+        Obstacle("ball", Sphere(0.06), tool + np.array([0.05, 0.0, -0.05])),
+        Obstacle("slab", Box((0.4, 0.3, 0.05)), tool + np.array([0.0, 0.1, -0.12]), tilt),
+        Obstacle("rock", rock, tool + np.array([-0.05, -0.08, 0.0]), tilt),
+    ]
+    collision = CollisionModel(model, geometry.bodies, obstacles, geometry.self_pairs)
+    rng = np.random.default_rng(5)
+    worst_jac = worst_drift = 0.0
+    distances = []
+    kinds = set()
+    for _ in range(4):
+        q = description.home_q + rng.uniform(-0.4, 0.4, 7)
+        dq = rng.uniform(-1.0, 1.0, 7)
+        state = dynamics.compute(q, dq, collision.frames())
+        for pair in collision.evaluate(state, margin=0.1):
+            if isinstance(pair, PairDistance):
+                kinds.add(len(_witness_faces(collision, state, pair)))
+        for name, (jac, drift, rate, d) in _fd_errors(dynamics, collision, q, dq, rng).items():
+            worst_jac, worst_drift = max(worst_jac, jac), max(worst_drift, drift)
+            assert jac < 1e-6 and drift < 1e-5 and rate < 1e-12, (name, d, jac, drift)
+            distances.append(d)
+    assert min(distances) < 0.0 < max(distances)
+    assert {1, 2} <= kinds  # witnesses on faces (1) and edges (2) of hulls were checked
+
+
+def _witness_faces(collision, state, pair) -> list[int]:
+    """Indices of the faces of the robot body's hull through its witness (empty: not a hull)."""
+    body = next(b for b in collision.bodies if pair.name.startswith(b.name + "~"))
+    if not isinstance(body.shape, ConvexHull):
+        return [0]
+    frame = state.frame(collision.model.frame_id(body.frame))
+    rotation = frame.rotation_in_world @ body.rotation_in_frame
+    origin = frame.position_in_world + frame.rotation_in_world @ body.position_in_frame
+    local = rotation.T @ (pair.point_on_body_in_world - origin)
+    gap = body.shape.face_normals @ local + body.shape.face_offsets
+    normals = body.shape.face_normals[np.abs(gap) < 1e-6]
+    return list(range(np.linalg.matrix_rank(normals, tol=1e-6))) if len(normals) else []
+
+
+def test_segment_distances_against_sampling():
+    """The broad phase's segment distances never exceed the sampled minimum by more than the
+    slack: generic, degenerate (points), parallel and nearly parallel segments."""
+    from taskstack.collision.model import SEGMENT_SLACK, segment_distances
+
+    rng = np.random.default_rng(0)
+    k = 600
+    p1, q1, p2, q2 = (rng.normal(size=(k, 3)) for _ in range(4))
+    q1[:50] = p1[:50]
+    q2[50:100] = p2[50:100]
+    q2[100:150] = p2[100:150] + 0.7 * (q1 - p1)[100:150]
+    q2[150:200] = p2[150:200] + 0.7 * (q1 - p1)[150:200] + 1e-7 * rng.normal(size=(50, 3))
+    q1[200:250], q2[200:250] = p1[200:250], p2[200:250]
+    distances = segment_distances(p1, q1, p2, q2)
+    s = np.linspace(0.0, 1.0, 801)
+    for i in range(k):
+        a = p1[i] + np.outer(s, q1[i] - p1[i])
+        b = p2[i] + np.outer(s, q2[i] - p2[i])
+        sampled = np.min(np.linalg.norm(a[:, None] - b[None], axis=2))
+        assert distances[i] <= sampled + SEGMENT_SLACK
+        assert distances[i] >= sampled - 2e-3 * (np.linalg.norm(q1[i] - p1[i]) + 1e-3)
+
+
+def test_ignored_pairs(dynamics):
+    tip = RobotBody("tip", "tool0", Sphere(0.04))
+    arm = RobotBody("arm", "link3", Sphere(0.04))
+    ball = Obstacle("ball", Sphere(0.1), np.zeros(3))
+    model = CollisionModel(dynamics.model, [tip, arm], [ball], ignore_pairs=[("arm", "ball")])
+    assert model.pair_names == ("tip~ball",)
+    with pytest.raises(TaskError, match=r"expected \(body, obstacle\); bodies: tip, arm"):
+        CollisionModel(dynamics.model, [tip, arm], [ball], ignore_pairs=[("ball", "arm")])

@@ -174,14 +174,15 @@ def test_abrupt_insertion_jumps(arm6, start):
 @pytest.mark.parametrize("name", sorted(registry().scenarios))
 def test_fast_engine_equals_reference_through_every_scenario(name):
     """Closed loop on the integrator with the fast engine; at every 5th tick the reference engine
-    computes the torque of the same state and stack: equal to 1e-9 relative, and exact IDVA."""
+    computes the torque of the same state and stack: equal to 1e-9 relative, and exact IDVA (a
+    work bound of 4096 leaves: self_collision has up to 9 pairs in transition at once)."""
     spec = registry().scenarios.get_obj(name)
     robot = load(spec.robot)
     dynamics = registry().dynamics.get_obj("pinocchio")(robot)
     q0 = np.array(robot.home_q if spec.start is None else spec.start(robot), dtype=float)
     stack = spec.build(ScenarioContext(robot, dynamics.model, q0, dynamics))
-    fast = Controller(robot, stack, dynamics=dynamics)
-    reference = Controller(robot, stack, dynamics=dynamics, engine="reference")
+    fast = Controller(robot, stack, dynamics=dynamics, max_subsets=4096)
+    reference = Controller(robot, stack, dynamics=dynamics, engine="reference", max_subsets=4096)
     sim = registry().simulators.get_obj("integrator")(robot, dt=spec.control_period)
     state = sim.reset(q0)
     worst, compared, transitions = 0.0, 0, 0

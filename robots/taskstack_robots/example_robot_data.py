@@ -293,6 +293,7 @@ def ur5(cache: Path | None = None) -> RobotDescription:
         tool_frame="tool0",
         home_q=[0.0, -1.2, 1.5, -1.9, -math.pi / 2, 0.0],
         summary="Universal Robots UR5 (CB3), 6 DOF, from example-robot-data (17.0 kg)",
+        srdf_path=example_robot_data_dir() / "ur_description" / "srdf" / "ur5.srdf",
     )
 
 
@@ -318,6 +319,7 @@ def panda(cache: Path | None = None) -> RobotDescription:
         tool_frame="panda_hand_tcp",
         home_q=[0.0, -pi / 4, 0.0, -3 * pi / 4, 0.0, pi / 2, pi / 4],
         summary="Franka Emika Panda, 7 DOF, hand with fixed fingers, from example-robot-data (16.8 kg)",
+        srdf_path=example_robot_data_dir() / "panda_description" / "srdf" / "panda.srdf",
     )
 
 

@@ -10,22 +10,27 @@ sphere and the URDF's primitive collision bodies, against the obstacle; safety 0
 obstacle while a pair is in its buffer and rejoins its path after. The path starts and ends
 farther than the buffer from the obstacle.
 
-Works on every robot: the path and the obstacle are placed from where the tool starts. On the UR5
-and the Panda the URDF meshes are skipped, leaving the tool sphere and a few boxes (the UR5's
-1 cm ``ee_link``, the Panda's finger pads) in or beside it. Bodies that overlap give nearly
-parallel distance Jacobians, a near-singular top level whose exact inverse makes the torque blow
-up (measured on both); the collision level therefore has a SingularFilter (spec §6) that fades
-those directions.
+Works on every robot: the path and the obstacle are placed from where the tool starts. The robot
+bodies are the tool sphere and the primitive collision elements of the robot's description (the
+UR5's 1 cm ``ee_link`` box, the Panda's finger pads), some in or beside the sphere; the link
+meshes' hulls are left out and named in a CollisionGeometryWarning (``robot_bodies="all"`` takes
+them; the ``self_collision`` scenario is the one about the whole robot). Bodies that overlap
+give nearly parallel distance Jacobians, a near-singular top
+level whose exact inverse makes the torque blow up (measured on the UR5 and the Panda); the
+collision level therefore has a SingularFilter (spec §6) that fades those directions.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from typing import Literal
 
 import numpy as np
 
 from taskstack.activation import SingularFilter
-from taskstack.collision import Obstacle, RobotBody, Sphere, bodies_from_urdf
+from taskstack.collision import ConvexHull, Obstacle, RobotBody, Sphere, robot_geometry
+from taskstack.errors import CollisionGeometryWarning
 from taskstack.references import MinimumJerk, ReferenceSample, RotationMinimumJerk
 from taskstack.scenarios import Scenario, ScenarioContext
 from taskstack.stack import Level, Stack
@@ -91,13 +96,16 @@ def collision_stack(
     context: ScenarioContext,
     *,
     avoid: bool = True,
-    urdf_bodies: bool = True,
+    robot_bodies: Literal["primitives", "all"] | None = "primitives",
     path_start: float = PATH_START,
     path_duration: float = PATH_DURATION,
 ) -> Stack:
     """Collision avoidance (if ``avoid``) > tool pose along the arc > joint posture; the arc from
     ``path_start`` s over ``path_duration`` s. The robot bodies are the tool sphere and, with
-    ``urdf_bodies``, the URDF's primitive collision bodies."""
+    ``robot_bodies``, the robot's own collision geometry (:func:`robot_geometry`; no self pairs:
+    this scenario is about the obstacle): ``"primitives"`` its spheres, capsules, cylinders and
+    boxes (the meshes' hulls left out, named in a CollisionGeometryWarning), ``"all"`` every
+    element, meshes as convex hulls, None the tool sphere alone."""
     start = context.frame()
     p0, rotation0 = np.array(start.position_in_world), np.array(start.rotation_in_world)
     angle = _arc_angle(context)
@@ -110,8 +118,20 @@ def collision_stack(
     ]
     if avoid:
         bodies = [RobotBody("tool", tool, Sphere(TOOL_RADIUS))]
-        if urdf_bodies:
-            bodies += bodies_from_urdf(context.robot).bodies  # meshes (UR5, Panda) are skipped
+        if robot_bodies is not None:
+            own = robot_geometry(context.robot, self_collision=False).bodies
+            if robot_bodies == "primitives":
+                hulls = [b.name for b in own if isinstance(b.shape, ConvexHull)]
+                own = tuple(b for b in own if not isinstance(b.shape, ConvexHull))
+                if hulls:
+                    warnings.warn(
+                        f"collision scenario: the mesh hulls of {', '.join(hulls)} are left out "
+                        "(robot_bodies='primitives'; 'all' takes them, the self_collision "
+                        "scenario uses them)",
+                        CollisionGeometryWarning,
+                        stacklevel=2,
+                    )
+            bodies += own
         avoidance = CollisionAvoidance(bodies, [obstacle_for(context)])
         # bodies inside one another (the tool sphere, the Panda's finger pads, the UR5's ee box)
         # give nearly parallel J_d rows: the filter fades the near-singular directions (spec §6)

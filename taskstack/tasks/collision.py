@@ -14,10 +14,11 @@ level's matrix is then near-singular and its exact inverse blows the torque up (
 UR5 and the Panda); give that level a :class:`~taskstack.activation.SingularFilter` (spec §6), as
 :mod:`taskstack.scenarios.collision` does, or declare bodies that do not overlap.
 
-A pair whose bounding spheres are more than ``broad_phase_margin`` apart (≥ d_s + β_d, so its h
-is 0 anyway) costs no coal call: it is returned as a block with h = 0, J = 0 and no error or x
-(NaN in the logs), so every pair keeps its column in the logs while the hierarchy holds only the
-pairs in their buffers.
+A pair more than ``broad_phase_margin`` apart (≥ d_s + β_d, so its h is 0 anyway) gets no J_d
+or drift: where its bounding capsules are that far apart it costs no coal call either, and it is
+returned as a block with h = 0, J = 0 and no error (x is its distance where coal measured it,
+else NaN in the logs), so every pair keeps its column in the logs while the hierarchy holds only
+the pairs in their buffers.
 """
 
 from __future__ import annotations
@@ -31,9 +32,11 @@ from taskstack.activation import distance_activation
 from taskstack.collision import (
     Capsule,
     CollisionModel,
+    ConvexHull,
     FarPair,
     Obstacle,
     RobotBody,
+    RobotGeometry,
     Sphere,
 )
 from taskstack.dynamics import DynamicsState, ModelInfo, read_only
@@ -56,10 +59,11 @@ class CollisionAvoidance(TaskGroup):
     """One 1-D block per body pair, active within ``safety + buffer`` of contact.
 
     Args:
-        bodies: robot collision bodies (spheres, capsules; see
-            :func:`taskstack.collision.bodies_from_urdf`).
-        obstacles: static obstacles (spheres, capsules, boxes).
-        self_pairs: (body, body) names to keep apart as well.
+        bodies: robot collision bodies, or a RobotGeometry
+            (:func:`taskstack.collision.robot_geometry`: the robot's own, with its self pairs).
+        obstacles: static obstacles (spheres, capsules, boxes, convex hulls).
+        self_pairs: (body, body) names to keep apart as well (added to a RobotGeometry's).
+        ignore_pairs: (body, obstacle) names not to check (a base link standing on a table).
         safety: d_s, m (default 0.05); buffer: β_d, m (default 0.10).
         kp, kv: gains of the push to the buffer's outer edge, 1/s², 1/s (default 400, 40).
         broad_phase_margin: pairs whose bounding spheres are farther apart than this, m, get no
@@ -70,10 +74,11 @@ class CollisionAvoidance(TaskGroup):
 
     def __init__(
         self,
-        bodies: Iterable[RobotBody],
+        bodies: Iterable[RobotBody] | RobotGeometry,
         obstacles: Iterable[Obstacle] = (),
         *,
         self_pairs: Iterable[tuple[str, str]] = (),
+        ignore_pairs: Iterable[tuple[str, str]] = (),
         safety: float = DEFAULT_SAFETY,
         buffer: float = DEFAULT_BUFFER,
         kp: float = DEFAULT_KP,
@@ -82,12 +87,21 @@ class CollisionAvoidance(TaskGroup):
         name: str | None = None,
     ) -> None:
         super().__init__(name=name)
+        from_geometry: tuple[tuple[str, str], ...] = ()
+        if isinstance(bodies, RobotGeometry):
+            bodies, from_geometry = bodies.bodies, bodies.self_pairs
         self.bodies = _sequence_of("bodies", bodies, RobotBody)
         self.obstacles = _sequence_of("obstacles", obstacles, Obstacle)
         pairs = _sequence_of("self_pairs", self_pairs, Sequence)
         if not all(len(p) == 2 and all(isinstance(b, str) for b in p) for p in pairs):
             raise TaskError(f"self_pairs must be (body name, body name) pairs, got {self_pairs!r}")
-        self.self_pairs = tuple(tuple(p) for p in pairs)
+        self.self_pairs = from_geometry + tuple(
+            (p[0], p[1]) for p in pairs if frozenset(p) not in map(frozenset, from_geometry)
+        )
+        ignored = _sequence_of("ignore_pairs", ignore_pairs, Sequence)
+        self.ignore_pairs = tuple((p[0], p[1]) for p in ignored if len(p) == 2)
+        if len(self.ignore_pairs) != len(ignored):
+            raise TaskError(f"ignore_pairs must be (body, obstacle) pairs, got {ignore_pairs!r}")
         self.safety = as_positive("safety distance (m)", safety, allow_zero=True)
         self.buffer = as_positive("buffer width (m)", buffer)
         self.kp = as_positive("kp", kp, allow_zero=True)
@@ -107,26 +121,36 @@ class CollisionAvoidance(TaskGroup):
 
     @classmethod
     def example(cls, model: ModelInfo) -> TaskBase:
-        """A sphere on the last frame and a capsule on a middle one, against a sphere and a
-        capsule obstacle, and the two bodies as a self pair; every pair is handed to coal at every
-        state (a 100 m margin), so that the conformance suite checks every block's J and drift."""
-        last, middle = model.frame_names[-1], model.frame_names[len(model.frame_names) // 2]
+        """A sphere on the last frame, a capsule on a middle one and a convex hull (a skewed
+        octahedron) on a frame before it, against a sphere and a capsule obstacle, and the tip
+        against the other two as self pairs; every pair is handed to coal at every state (a
+        100 m margin), so that the conformance suite checks every block's J and drift."""
+        names = model.frame_names
+        last, middle, early = names[-1], names[len(names) // 2], names[len(names) // 4]
         tilt = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+        octahedron = np.array(
+            [[0.06, 0.0, 0.0], [-0.05, 0.01, 0.0], [0.0, 0.04, 0.01], [0.01, -0.05, 0.0],
+             [0.0, 0.0, 0.08], [0.01, 0.0, -0.03]]
+        )  # fmt: skip
         bodies = [
             RobotBody("tip", last, Sphere(0.04), np.array([0.0, 0.0, 0.02])),
             RobotBody("arm", middle, Capsule(0.04, 0.15), np.array([0.0, 0.03, 0.05]), tilt),
+            RobotBody("link", early, ConvexHull(octahedron), np.array([0.02, 0.0, 0.05]), tilt),
         ]
         obstacles = [
             Obstacle("ball", Sphere(0.1), np.array([0.4, 0.2, 0.3])),
             Obstacle("pole", Capsule(0.03, 0.6), np.array([-0.3, 0.4, 0.4]), tilt),
         ]
-        return cls(bodies, obstacles, self_pairs=[("tip", "arm")], broad_phase_margin=100.0)
+        self_pairs = [("tip", "arm"), ("tip", "link")] if early != last else [("tip", "arm")]
+        return cls(bodies, obstacles, self_pairs=self_pairs, broad_phase_margin=100.0)
 
     def default_name(self) -> str:
         return "collision"
 
     def on_bind(self, model: ModelInfo) -> None:
-        self._collision = CollisionModel(model, self.bodies, self.obstacles, self.self_pairs)
+        self._collision = CollisionModel(
+            model, self.bodies, self.obstacles, self.self_pairs, self.ignore_pairs
+        )
         self._far_jacobian = read_only(np.zeros((1, model.nv)))
 
     @property
@@ -142,7 +166,8 @@ class CollisionAvoidance(TaskGroup):
     def parts(self, state: DynamicsState, t: float) -> list[TaskPart]:
         edge = self.safety + self.buffer
         out = []
-        for pair in self.collision_model.evaluate(state, self.broad_phase_margin):
+        margin = self.broad_phase_margin
+        for pair in self.collision_model.evaluate(state, margin, derivatives_within=margin):
             if isinstance(pair, FarPair):
                 out.append(
                     TaskPart(
@@ -151,6 +176,7 @@ class CollisionAvoidance(TaskGroup):
                         drift=np.zeros(1),
                         command=np.zeros(1),
                         activation=0.0,
+                        x=None if pair.distance is None else np.array([pair.distance]),
                         x_units=("m",),
                     )
                 )

@@ -1,0 +1,273 @@
+"""Collision shapes: coal geometry plus what the distance's drift needs of each (its *core* and
+the directions along which a witness on it slides freely).
+
+A shape is a core swept by a radius: a :class:`Sphere` is a point swept by its radius, a
+:class:`Capsule` a segment along its local z, a :class:`Box` and a :class:`ConvexHull` are their
+own cores (radius 0). Every length is in m, in the shape's own frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+
+from taskstack._checks import as_positive
+from taskstack.dynamics import read_only
+from taskstack.errors import TaskError, ValueRangeError
+
+__all__ = [
+    "BoundingCapsule",
+    "Box",
+    "Capsule",
+    "ConvexHull",
+    "RobotShape",
+    "Shape",
+    "Sphere",
+    "bounding_capsule",
+]
+
+#: Witness coordinates closer than this to a capsule end or a box face count as on it, m.
+FEATURE_TOLERANCE = 1e-7
+#: A hull's witness closer than this to a face's plane counts as on that face, m. coal's witnesses
+#: are convex combinations of hull vertices, on their faces' planes to round-off (1e-16 m); the
+#: planes of a mesh's nearly coplanar neighbour faces pass within 1e-6 m of them, so the
+#: tolerance must stay far below that.
+HULL_FEATURE_TOLERANCE = 1e-9
+
+#: Faces of a hull whose normals are closer than this, rad, are one plane for the witness's
+#: free directions.
+COPLANAR_ANGLE = 1e-3
+
+Vector = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A sphere of ``radius`` m centred at its frame's origin."""
+
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", as_positive("Sphere radius (m)", self.radius))
+
+    @property
+    def core_radius(self) -> float:
+        """The radius that sweeps the core (a point), m."""
+        return self.radius
+
+    def coal_geometry(self) -> coal.CollisionGeometry:
+        """The coal shape."""
+        return coal.Sphere(self.radius)
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A segment of ``length`` m along the local z axis, centred at the origin, swept by a sphere
+    of ``radius`` m: total extent ``length + 2 radius`` along z (coal's ``Capsule(radius, lz)``,
+    whose ``halfLength`` is ``length / 2``)."""
+
+    radius: float
+    length: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", as_positive("Capsule radius (m)", self.radius))
+        length = as_positive("Capsule length (m, between the cap centres)", self.length)
+        object.__setattr__(self, "length", length)
+
+    @property
+    def core_radius(self) -> float:
+        """The radius that sweeps the core (the segment), m."""
+        return self.radius
+
+    def coal_geometry(self) -> coal.CollisionGeometry:
+        """The coal shape."""
+        return coal.Capsule(self.radius, self.length)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box of side lengths ``size`` (3,) m along its local axes, centred at the origin (URDF's
+    ``<box size>``; coal's ``Box(x, y, z)``)."""
+
+    size: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        try:
+            values = tuple(float(s) for s in self.size)
+        except (TypeError, ValueError):
+            values = ()
+        if len(values) != 3 or not all(math.isfinite(s) and s > 0.0 for s in values):
+            raise ValueRangeError(
+                f"Box size must be three finite side lengths > 0, m, got {self.size!r}"
+            )
+        object.__setattr__(self, "size", values)
+
+    @property
+    def core_radius(self) -> float:
+        """0: a box is its own core."""
+        return 0.0
+
+    def coal_geometry(self) -> coal.CollisionGeometry:
+        """The coal shape."""
+        return coal.Box(*self.size)
+
+
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
+class ConvexHull:
+    """The convex hull of ``points`` (k, 3), m, in the shape's frame (a mesh's vertices: the
+    hull is computed here, by coal's qhull). coal computes its distances by GJK (EPA in
+    penetration).
+
+    Attributes:
+        points: the points given (k, 3), m.
+        vertices: the hull's vertices (v, 3), m.
+        face_normals: unit outward normals of the hull's faces (f, 3).
+        face_offsets: ``n·x + offset = 0`` on each face's plane (f,), m; ``≤ 0`` inside.
+
+    A flat face has no curvature: where two bodies' flat faces (or a face and an edge) turn
+    parallel the witness points jump across them and so does J_d (d itself stays continuous);
+    see :mod:`taskstack.collision` for what that does to the torque and how it is bounded.
+    """
+
+    points: np.ndarray
+    vertices: np.ndarray = field(init=False, repr=False)
+    face_normals: np.ndarray = field(init=False, repr=False)
+    face_offsets: np.ndarray = field(init=False, repr=False)
+    _geometry: coal.ConvexBase = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        try:
+            points = np.array(self.points, dtype=float)
+        except (TypeError, ValueError):
+            points = np.zeros((0,))
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < 4:
+            raise ValueRangeError(
+                f"ConvexHull points must be an array (k, 3) of k ≥ 4 points, m, got shape "
+                f"{np.shape(points)}"
+            )
+        if not np.all(np.isfinite(points)):
+            raise ValueRangeError("ConvexHull points must be finite")
+        extent = float(np.ptp(points, axis=0).max())
+        centred = points - points.mean(axis=0)
+        if extent <= 0.0 or np.linalg.svd(centred, compute_uv=False)[-1] <= 1e-9 * extent:
+            raise ValueRangeError(
+                "ConvexHull points lie in a plane (or a line): the hull has no volume; "
+                "use a Box for a thin plate"
+            )
+        stored = coal.StdVec_Vec3s()
+        for p in points:
+            stored.append(p)
+        try:
+            geometry = coal.ConvexBase.convexHull(stored, False, "Qt")
+        except Exception as exc:  # qhull's errors come as RuntimeError or ValueError
+            raise TaskError(
+                f"coal could not build the convex hull of {len(points)} points: {exc}"
+            ) from None
+        vertices = np.array(geometry.points(), dtype=float)
+        normals = np.array(geometry.normals(), dtype=float)
+        offsets = np.array(geometry.offsets(), dtype=float)
+        object.__setattr__(self, "points", read_only(points))
+        object.__setattr__(self, "vertices", read_only(vertices))
+        object.__setattr__(self, "face_normals", read_only(normals))
+        object.__setattr__(self, "face_offsets", read_only(offsets))
+        object.__setattr__(self, "_geometry", geometry)
+
+    @property
+    def core_radius(self) -> float:
+        """0: a hull is its own core."""
+        return 0.0
+
+    def coal_geometry(self) -> coal.CollisionGeometry:
+        """The coal convex polytope (one object, shared: coal does not change it)."""
+        return self._geometry
+
+    def free_directions(self, point_in_shape: Vector) -> list[Vector]:
+        """Unit directions, in the shape's frame, along which a witness at ``point_in_shape``
+        slides over the surface: two on a face, one along an edge, none at a vertex (the null
+        space of the normals of the faces through the point; normals closer than
+        COPLANAR_ANGLE are one plane)."""
+        gap = np.abs(self.face_normals @ point_in_shape + self.face_offsets)
+        # a witness is on the surface: at least the nearest face holds it
+        on = np.flatnonzero(gap < max(HULL_FEATURE_TOLERANCE, 1.5 * float(gap.min())))
+        normals = self.face_normals[on].tolist()
+        n0 = (normals[0][0], normals[0][1], normals[0][2])
+        edge: Vector | None = None
+        for n in normals[1:]:
+            if edge is None:
+                c = _cross(n0, (n[0], n[1], n[2]))
+                size = math.sqrt(_dot(c, c))
+                if size > COPLANAR_ANGLE:
+                    edge = (c[0] / size, c[1] / size, c[2] / size)
+            elif abs(_dot(edge, (n[0], n[1], n[2]))) > COPLANAR_ANGLE:
+                return []  # a third plane: a vertex
+        if edge is not None:
+            return [edge]
+        # a face: two unit tangents of n0
+        helper = (1.0, 0.0, 0.0) if abs(n0[0]) < 0.9 else (0.0, 1.0, 0.0)
+        u = _cross(n0, helper)
+        size = math.sqrt(_dot(u, u))
+        u = (u[0] / size, u[1] / size, u[2] / size)
+        return [u, _cross(n0, u)]
+
+
+def _dot(a: Vector, b: Vector) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: Vector, b: Vector) -> Vector:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+Shape = Sphere | Capsule | Box | ConvexHull
+#: Every shape may be a robot body; spheres and capsules keep J_d continuous (spec §7).
+RobotShape = Shape
+
+
+@dataclass(frozen=True)
+class BoundingCapsule:
+    """A capsule holding a shape, for the broad phase: the segment ``start``–``end`` (3,) m in
+    the shape's frame swept by ``radius`` m (a sphere when start = end)."""
+
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    radius: float
+
+
+def bounding_capsule(shape: Shape) -> BoundingCapsule:
+    """A capsule that holds ``shape`` (exact for a sphere or a capsule; a box: along its longest
+    side; a hull: along its vertices' principal axis, ends pulled in as far as the vertices
+    allow)."""
+    if isinstance(shape, Sphere):
+        return BoundingCapsule((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), shape.radius)
+    if isinstance(shape, Capsule):
+        half = 0.5 * shape.length
+        return BoundingCapsule((0.0, 0.0, -half), (0.0, 0.0, half), shape.radius)
+    if isinstance(shape, Box):
+        longest = int(np.argmax(shape.size))
+        end = np.zeros(3)
+        end[longest] = 0.5 * shape.size[longest]
+        others = [s for i, s in enumerate(shape.size) if i != longest]
+        radius = 0.5 * math.hypot(*others)
+        return BoundingCapsule(tuple(-end), tuple(end), radius)  # type: ignore[arg-type]
+    points = shape.vertices
+    centre = points.mean(axis=0)
+    axis = np.linalg.svd(points - centre)[2][0]
+    along = (points - centre) @ axis
+    radial = np.linalg.norm(points - centre - np.outer(along, axis), axis=1)
+    radius = float(radial.max())
+    reach = np.sqrt(np.maximum(radius**2 - radial**2, 0.0))
+    low, high = float(np.min(along + reach)), float(np.max(along - reach))
+    if low > high:  # short and wide: a sphere about the middle
+        low = high = 0.5 * (low + high)
+        radius = float(np.linalg.norm(points - centre - low * axis, axis=1).max())
+    start, end = centre + low * axis, centre + high * axis
+    # round-off: the radius covers every vertex to 1e-12 m
+    segment = end - start
+    length2 = float(segment @ segment)
+    t = np.clip(((points - start) @ segment) / length2, 0.0, 1.0) if length2 > 0 else 0.0
+    reach_all = np.linalg.norm(points - start - np.outer(t, segment), axis=1).max()
+    radius = max(radius, float(reach_all)) + 1e-12
+    return BoundingCapsule(tuple(start), tuple(end), radius)  # type: ignore[arg-type]
