@@ -5,12 +5,11 @@ boxes, 44 SRDF self pairs) and a table (16 more pairs), at the states of the sel
 
 Prints, in µs per tick (median and p99 over the run's ticks, ``time.perf_counter``):
 
-* the broad phase alone (bounding capsules, every pair at once);
-* distances: the broad phase, then coal for the pairs it keeps (no derivatives), with the
-  task's margin (safety + buffer + 0.05 m);
-* the task's evaluation: distances, then J_d and the drift of the pairs within the margin;
-* baselines measured in the same run: every pair given to coal with J_d and the drift (no broad
-  phase), and the distances alone of every pair (coal for all 60).
+* distances of every pair: the bodies placed, one ``pinocchio.computeDistances`` (coal in C++);
+* the task's evaluation: those distances, then J_d and the drift of the pairs within the task's
+  margin (safety + buffer + 0.05 m);
+* baselines measured in the same run: coal's Python binding called pair by pair (distances
+  only), and every pair with J_d and the drift.
 
 Nothing is asserted: the machine is shared and noisy; the figures go in the notes and docs.
 """
@@ -22,6 +21,7 @@ import time
 import warnings
 from collections.abc import Callable
 
+import coal
 import numpy as np
 
 from taskstack import robots
@@ -64,34 +64,55 @@ def main() -> None:
     pick = np.linspace(0, len(log.q) - 1, args.ticks).astype(int)
     states = [dynamics.compute(log.q[i], log.dq[i], model.frames()) for i in pick]
     margin = SAFETY + BUFFER + DEFAULT_MARGIN_BEYOND_BUFFER
-    frame_ids = [dynamics.model.frame_id(b.frame) for b in model.bodies]
+    bodies = {b.name: b for b in model.bodies}
+    others = {o.name: o for o in model.obstacles}
+    requests = []
+    for name in model.pair_names:
+        first, second = name.split("~")
+        request = coal.DistanceRequest()
+        request.enable_signed_distance = True
+        requests.append((bodies[first], bodies.get(second) or others[second], request))
+    frame_id = {b.name: dynamics.model.frame_id(b.frame) for b in model.bodies}
 
-    def broad(state: DynamicsState) -> None:
-        model.lower_bounds([state.frame(i) for i in frame_ids])
+    def one_by_one(state: DynamicsState) -> None:
+        """coal.distance from Python for every pair (the previous code path's distances)."""
+
+        def transform(body: object) -> coal.Transform3s:
+            if body.name in others:
+                return coal.Transform3s(body.rotation_in_world, body.position_in_world)
+            frame = state.frame(frame_id[body.name])
+            rotation = frame.rotation_in_world
+            return coal.Transform3s(
+                rotation @ body.rotation_in_frame,
+                frame.position_in_world + rotation @ body.position_in_frame,
+            )
+
+        for first, second, request in requests:
+            coal.distance(
+                first.shape.coal_geometry(), transform(first), second.shape.coal_geometry(),
+                transform(second), request, coal.DistanceResult(),
+            )  # fmt: skip
 
     rows = [
-        ("broad phase (bounding capsules)", broad),
-        ("distances: broad phase + coal", lambda s: model.evaluate(s, margin, -1.0)),
-        ("task: distances + J_d, drift in margin", lambda s: model.evaluate(s, margin, margin)),
-        ("baseline: every pair, coal only", lambda s: model.evaluate(s, np.inf, -1.0)),
-        ("baseline: every pair, J_d and drift", lambda s: model.evaluate(s, np.inf, np.inf)),
+        ("distances, every pair (computeDistances)", lambda s: model.evaluate(s, -1.0)),
+        ("task: distances + J_d, drift in margin", lambda s: model.evaluate(s, margin)),
+        ("baseline: coal pair by pair from Python", one_by_one),
+        ("baseline: every pair with J_d and drift", lambda s: model.evaluate(s, np.inf)),
     ]
-    kept = [sum(not isinstance(p, FarPair) or p.distance is not None
-                for p in model.evaluate(s, margin, -1.0)) for s in states]  # fmt: skip
-    derived = [sum(not isinstance(p, FarPair) for p in model.evaluate(s, margin, margin))
-               for s in states]  # fmt: skip
+    derived = [sum(not isinstance(p, FarPair) for p in model.evaluate(s, margin)) for s in states]
     print(f"Panda, {len(model.pair_names)} pairs, margin {margin:.2f} m, {len(states)} states")
-    print(f"pairs given to coal per tick: median {np.median(kept):.0f}, max {max(kept)}")
     print(f"pairs with derivatives per tick: median {np.median(derived):.0f}, max {max(derived)}")
-    baseline = None
+    medians = {}
     for label, call in rows:
         call(states[0])  # warm up
         t = _times(call, states)
-        baseline = float(np.median(t)) if label.startswith("baseline: every pair, J") else baseline
+        medians[label] = float(np.median(t))
         print(f"{label:42s} median {np.median(t):7.0f} µs   p99 {np.percentile(t, 99):7.0f} µs")
-    task = float(np.median(_times(lambda s: model.evaluate(s, margin, margin), states)))
-    if baseline:
-        print(f"task / every pair with derivatives: {task / baseline:.2f}")
+    print(
+        "ratios: distances / coal pair by pair "
+        f"{medians[rows[0][0]] / medians[rows[2][0]]:.2f}; task / every pair with derivatives "
+        f"{medians[rows[1][0]] / medians[rows[3][0]]:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -79,5 +79,5 @@ def test_the_collision_benchmark_runs():
     done = subprocess.run(
         [sys.executable, str(script), "--ticks", "5"], capture_output=True, text=True, check=True
     )
-    assert "pairs given to coal per tick" in done.stdout
+    assert "pairs with derivatives per tick" in done.stdout
     assert "task / every pair with derivatives" in done.stdout

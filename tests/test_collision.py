@@ -240,19 +240,19 @@ def test_capsule_against_a_box_in_penetration():
 
 
 # -- broad phase --------------------------------------------------------------------------------
-def test_far_pairs_cost_no_coal_call_and_are_absent(monkeypatch, arm6, dynamics):
-    """A pair whose bounding capsules are farther apart than the margin is never given to coal;
-    its block has h = 0, J = 0, no error; τ is exactly that of the stack without the group."""
-    from taskstack.collision.model import SEGMENT_SLACK
+def test_far_pairs_get_no_derivatives_and_are_absent(monkeypatch, arm6, dynamics):
+    """A pair farther apart than the margin gets its distance but no J_d or drift; its block has
+    h = 0, J = 0, no error; τ is exactly that of the stack without the group."""
+    import taskstack.collision.model as collision_model
 
-    calls = []
-    original = coal.distance
+    derived = []
+    original = collision_model.pair_distance
 
-    def counting(*args):
-        calls.append(args[0])
-        return original(*args)
+    def counting(name, *args):
+        derived.append(name)
+        return original(name, *args)
 
-    monkeypatch.setattr(coal, "distance", counting)
+    monkeypatch.setattr(collision_model, "pair_distance", counting)
     far = Obstacle("far", Sphere(0.1), np.array([5.0, 5.0, 5.0]))
     fid = dynamics.model.frame_id("tool0")
     near_centre = dynamics.compute(arm6.home_q, np.zeros(6), (fid,)).frame(fid).position_in_world
@@ -261,24 +261,24 @@ def test_far_pairs_cost_no_coal_call_and_are_absent(monkeypatch, arm6, dynamics)
     task.bind(dynamics.model)
     state = dynamics.compute(arm6.home_q, np.zeros(6), task.frames())
     parts = dict(task.evaluate_parts(state, 0.0))
-    assert len(calls) == 1  # only "near"
+    assert derived == ["tip~near"]
     far_part = parts["collision:tip~far"]
-    assert far_part.activation == 0.0 and far_part.error is None and far_part.x is None
+    assert far_part.activation == 0.0 and far_part.error is None
     np.testing.assert_array_equal(far_part.jacobian, np.zeros((1, 6)))
-    pairs = task.collision_model.evaluate(state, task.broad_phase_margin)
+    pairs = task.collision_model.evaluate(state, task.margin)
     assert isinstance(pairs[0], FarPair) and isinstance(pairs[1], PairDistance)
-    assert pairs[0].distance_lower_bound == pytest.approx(
-        np.linalg.norm(near_centre - [5.0, 5.0, 5.0]) - 0.14 - SEGMENT_SLACK, abs=1e-9
-    )
+    expected = np.linalg.norm(near_centre - [5.0, 5.0, 5.0]) - 0.14
+    assert pairs[0].distance == pytest.approx(expected, abs=1e-9)
+    np.testing.assert_allclose(far_part.x, [expected], atol=1e-9)  # logged
     # in a controller: only the far obstacle → the group is exactly absent
     alone = CollisionAvoidance([RobotBody("tip", "tool0", Sphere(0.04))], [far])
     posture = arm6.home_q + 0.1
     with_group = Controller(arm6, Stack([Level([alone]), [JointPosture(posture)]]))
     without = Controller(arm6, Stack([[JointPosture(posture)]]))
-    calls.clear()
+    derived.clear()
     record = with_group.compute(arm6.home_q, np.zeros(6), 0.0)
     np.testing.assert_array_equal(record.tau, without.compute(arm6.home_q, np.zeros(6), 0.0).tau)
-    assert calls == [] and record.tasks["collision:tip~far"].activation == 0.0
+    assert derived == [] and record.tasks["collision:tip~far"].activation == 0.0
 
 
 def test_activation_command_and_logs_at_a_known_distance(arm6, dynamics):
@@ -332,7 +332,7 @@ def test_errors(dynamics):
             model, [tip, RobotBody("tip2", "tool0", Sphere(0.02))], [], [("tip", "tip2")]
         )
     with pytest.raises(ValueRangeError, match=r"at least safety \+ buffer = 0.15 m"):
-        CollisionAvoidance([tip], [ball], broad_phase_margin=0.1)
+        CollisionAvoidance([tip], [ball], margin=0.1)
     with pytest.raises(ValueRangeError, match="buffer width"):
         CollisionAvoidance([tip], [ball], buffer=0.0)
 
@@ -380,9 +380,7 @@ def test_closed_loop_tool_passes_the_obstacle(arm6, dynamics):
     d = log.x["collision:tool~obstacle"][:, 0]
     h = log.activation["collision:tool~obstacle"]
     true_d = _tool_distance(dynamics, arm6, log, obstacle)
-    logged = np.isfinite(d)  # NaN: beyond the broad-phase margin (0.2 m), not computed
-    assert logged[true_d < 0.2 - 1e-9].all() and not logged[true_d > 0.2 + 1e-9].any()
-    np.testing.assert_allclose(d[logged], true_d[logged], atol=1e-9)
+    np.testing.assert_allclose(d, true_d, atol=1e-9)  # every tick, within the margin or not
     assert true_d.min() >= 0.05 - DISTANCE_TOLERANCE, true_d.min()
     assert h[0] == 0.0 and h.max() > 0.5 and h[-1] == 0.0  # in and out of the buffer
     assert log.max_torque_step() < TORQUE_STEP_BOUND, log.max_torque_step()
@@ -458,36 +456,3 @@ def _witness_faces(collision, state, pair) -> list[int]:
     gap = body.shape.face_normals @ local + body.shape.face_offsets
     normals = body.shape.face_normals[np.abs(gap) < 1e-6]
     return list(range(np.linalg.matrix_rank(normals, tol=1e-6))) if len(normals) else []
-
-
-def test_segment_distances_against_sampling():
-    """The broad phase's segment distances never exceed the sampled minimum by more than the
-    slack: generic, degenerate (points), parallel and nearly parallel segments."""
-    from taskstack.collision.model import SEGMENT_SLACK, segment_distances
-
-    rng = np.random.default_rng(0)
-    k = 600
-    p1, q1, p2, q2 = (rng.normal(size=(k, 3)) for _ in range(4))
-    q1[:50] = p1[:50]
-    q2[50:100] = p2[50:100]
-    q2[100:150] = p2[100:150] + 0.7 * (q1 - p1)[100:150]
-    q2[150:200] = p2[150:200] + 0.7 * (q1 - p1)[150:200] + 1e-7 * rng.normal(size=(50, 3))
-    q1[200:250], q2[200:250] = p1[200:250], p2[200:250]
-    distances = segment_distances(p1, q1, p2, q2)
-    s = np.linspace(0.0, 1.0, 801)
-    for i in range(k):
-        a = p1[i] + np.outer(s, q1[i] - p1[i])
-        b = p2[i] + np.outer(s, q2[i] - p2[i])
-        sampled = np.min(np.linalg.norm(a[:, None] - b[None], axis=2))
-        assert distances[i] <= sampled + SEGMENT_SLACK
-        assert distances[i] >= sampled - 2e-3 * (np.linalg.norm(q1[i] - p1[i]) + 1e-3)
-
-
-def test_ignored_pairs(dynamics):
-    tip = RobotBody("tip", "tool0", Sphere(0.04))
-    arm = RobotBody("arm", "link3", Sphere(0.04))
-    ball = Obstacle("ball", Sphere(0.1), np.zeros(3))
-    model = CollisionModel(dynamics.model, [tip, arm], [ball], ignore_pairs=[("arm", "ball")])
-    assert model.pair_names == ("tip~ball",)
-    with pytest.raises(TaskError, match=r"expected \(body, obstacle\); bodies: tip, arm"):
-        CollisionModel(dynamics.model, [tip, arm], [ball], ignore_pairs=[("ball", "arm")])

@@ -79,7 +79,12 @@ def test_task_conformance(name, robot):
                 assert np.all(np.isfinite(array)), part
             assert 0.0 <= ev.activation <= 1.0
             for field in ("jacobian", "drift", "command", "compensated_command", "error"):
-                np.testing.assert_array_equal(getattr(again[part], field), getattr(ev, field))
+                # a pure function of the state, to round-off: coal's solvers (collision) keep
+                # support-point hints from one call to the next, which moves the last bit
+                first, second = getattr(again[part], field), getattr(ev, field)
+                assert (first is None) == (second is None), (part, field)
+                if first is not None:
+                    np.testing.assert_allclose(first, second, rtol=1e-13, atol=1e-15)
             if ev.activation == 0.0:  # left out of the hierarchy: f̂ is never formed
                 assert ev.compensated_command is None, part
             else:

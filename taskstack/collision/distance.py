@@ -88,46 +88,29 @@ class PairDistance:
 class Placed:
     """A body or an obstacle at one state, as the narrow phase needs it (world axes).
 
-    Attributes: ``shape``, its coal ``geometry`` and ``transform``, ``origin`` (3,) m and
-    ``rotation`` (3, 3) of the shape's frame in the world, and the robot ``frame`` it moves with
-    (None for an obstacle).
+    Attributes: ``shape``, ``origin`` (3,) m and ``rotation`` (3, 3) of the shape's frame in the
+    world, and the robot ``frame`` it moves with (None for an obstacle).
     """
 
-    __slots__ = ("frame", "geometry", "origin", "rotation", "shape", "transform")
+    __slots__ = ("frame", "origin", "rotation", "shape")
 
     def __init__(
-        self,
-        shape: Shape,
-        geometry: coal.CollisionGeometry,
-        transform: coal.Transform3s,
-        origin: np.ndarray,
-        rotation: np.ndarray,
-        frame: FrameState | None,
+        self, shape: Shape, origin: np.ndarray, rotation: np.ndarray, frame: FrameState | None
     ) -> None:
-        self.shape, self.geometry, self.transform = shape, geometry, transform
-        self.origin, self.rotation, self.frame = origin, rotation, frame
+        self.shape, self.origin, self.rotation, self.frame = shape, origin, rotation, frame
 
 
 def pair_distance(
     name: str,
     first: Placed,
     second: Placed,
-    request: coal.DistanceRequest,
+    distance: float,
     result: coal.DistanceResult,
     nv: int,
-    distance: float | None = None,
 ) -> PairDistance:
-    """coal's distance and witnesses of ``first`` and ``second``, then J_d (1, nv) and the drift
-    (module docstring). ``request`` holds coal's settings, ``result`` is overwritten, or holds
-    coal's answer already when its ``distance`` is given. The 3-vector
-    algebra runs on Python floats: numpy's per-call cost dominates at this size."""
-    if distance is None:
-        result.clear()  # coal only overwrites a result with a smaller distance
-        distance = float(
-            coal.distance(
-                first.geometry, first.transform, second.geometry, second.transform, request, result
-            )
-        )
+    """J_d (1, nv) and the drift of a pair coal measured: ``distance`` and ``result`` (its
+    witnesses and normal) are coal's answer for ``first`` and ``second`` (module docstring).
+    The 3-vector algebra runs on Python floats: numpy's per-call cost dominates at this size."""
     p1, p2 = result.getNearestPoint1(), result.getNearestPoint2()
     normal = _unit(result.normal.tolist())
     r1, r2 = first.shape.core_radius, second.shape.core_radius

@@ -1,63 +1,56 @@
-"""The collision model: bodies, obstacles and pairs bound to one robot, and the broad phase.
+"""The collision model: bodies, obstacles and pairs bound to one robot.
 
-**Broad phase.** Each shape has a bounding capsule
-(:func:`~taskstack.collision.shapes.bounding_capsule`: itself for a sphere or a capsule, along the
-longest side of a box, along the principal axis of a hull); the distance of two bounding
-capsules, ``|s1 − s2| − R1 − R2`` with ``|s1 − s2|`` the distance of their segments, is a lower
-bound of d, computed for all pairs at once (numpy). A pair whose bound exceeds the margin gets no
-coal call (:class:`FarPair`); capsules follow an arm's links far more closely than spheres (on
-the Panda they leave a third of the pairs that bounding spheres leave). coal's own broad-phase
-managers pay off for hundreds of objects, not the tens of bodies of an arm.
+**Distances of every pair, in one C++ call.** The bodies and obstacles form a Pinocchio
+``GeometryModel`` (their coal shapes) and every pair a ``CollisionPair``; each tick the bodies'
+world placements are set and ``pinocchio.computeDistances`` runs coal over every pair in C++.
+Measured on the Panda (17 bodies, 60 pairs): 47 µs for all pairs, against about 4 µs per pair
+for coal's Python binding and 78 µs for a numpy bounding-capsule broad phase alone, so no broad
+phase is run: on an arm's few tens of bodies it costs more than it saves.
 
-**Derivatives where they are used.** J_d and the drift (the Python part of the narrow phase) are
-formed only for pairs at most ``derivatives_within`` apart (the task passes its
-``safety + buffer``: beyond it h = 0 and the block is left out); a pair measured farther is a
-FarPair holding its exact distance.
+**Derivatives where they are used.** J_d and the drift (the Python part of the narrow phase,
+about 40 µs a pair) are formed only for pairs at most ``margin`` apart (the task passes
+``safety + buffer`` plus a little: beyond it h = 0 and the block is left out); a pair farther is
+a FarPair holding its distance.
 
-Each pair keeps its coal request and result. The GJK of each call starts from coal's default
-guess, not the previous tick's (spec §7 suggests the cached one): the distance then depends on
-the state alone, so the controller stays a function of (q, q̇, t) (the conformance suite checks
-it bit for bit); measured on the Panda, the warm start would save about 1 µs per pair.
+The GJK of each pair starts from coal's default guess, not the previous tick's (spec §7 suggests
+the cached one): the distance then depends on the state alone, so the controller stays a function
+of (q, q̇, t). Only to round-off: coal's solvers keep support-point hints from one call to the
+next, which can move the last bit of a witness (measured 1e-16 m; a fresh GeometryData per tick
+would cost 35 µs).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import coal
 import numpy as np
+import pinocchio as pin
 
 from taskstack.collision.bodies import Obstacle, RobotBody
 from taskstack.collision.distance import PairDistance, Placed, pair_distance
-from taskstack.collision.shapes import bounding_capsule
-from taskstack.dynamics import DynamicsState, FrameState, ModelInfo
+from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError, UnknownFrameError
 
 __all__ = ["CollisionModel", "FarPair"]
 
-#: Taken off the segments' distance in the broad phase, m: for nearly parallel segments the
-#: closest-point parameters lose digits and the distance comes out up to ~1e-7 m long.
-SEGMENT_SLACK = 1e-6
 #: GJK tolerance of coal's requests (pairs without a closed form: those with a box or a hull), m.
 GJK_TOLERANCE = 1e-10
 
 
-@dataclass(frozen=True)
-class FarPair:
-    """A pair with no derivatives: beyond the broad-phase margin (no coal call), or measured
-    beyond ``derivatives_within``.
+class FarPair(NamedTuple):
+    """A pair farther apart than the margin: its distance, no derivatives.
 
     Attributes:
         name: ``"<body>~<obstacle or body>"``.
-        distance_lower_bound: the bounding capsules' gap ≤ d, or d itself when measured, m.
-        distance: d, m, when coal measured it, else None.
+        distance: signed distance d, m.
     """
 
     name: str
-    distance_lower_bound: float
-    distance: float | None = None
+    distance: float
 
 
 @dataclass(frozen=True)
@@ -66,8 +59,6 @@ class _Pair:
     first: int  # body index
     second: int  # body index (self pair) or obstacle index
     second_is_body: bool
-    request: coal.DistanceRequest = field(compare=False)
-    result: coal.DistanceResult = field(compare=False)
 
 
 class CollisionModel:
@@ -125,7 +116,7 @@ class CollisionModel:
                 )
             ignored.add((body, obstacle))
         pairs = [
-            self._new_pair(f"{b.name}~{o.name}", i, j, False)
+            _Pair(f"{b.name}~{o.name}", i, j, False)
             for i, b in enumerate(self.bodies)
             for j, o in enumerate(self.obstacles)
             if (b.name, o.name) not in ignored
@@ -149,53 +140,38 @@ class CollisionModel:
                     ", their distance never changes"
                 )
             seen.add(frozenset(pair))
-            pairs.append(self._new_pair(f"{first}~{second}", index[first], index[second], True))
+            pairs.append(_Pair(f"{first}~{second}", index[first], index[second], True))
         self._pairs = tuple(pairs)
-        nb = len(self.bodies)
-        self._first = np.array([p.first for p in pairs], dtype=int)
-        self._second_stacked = np.array(
-            [p.second if p.second_is_body else nb + p.second for p in pairs], dtype=int
-        )
-        # bounding capsules: segment ends in each body's frame (bodies, 2, 3), in the world for
-        # the obstacles (obstacles, 2, 3); radii of both, stacked
-        capsules = [bounding_capsule(s.shape) for s in (*self.bodies, *self.obstacles)]
-        self._bounds = np.array([c.radius for c in capsules])
-        self._ends_in_frame = np.array(
-            [
-                [
-                    b.position_in_frame + b.rotation_in_frame @ np.array(end)
-                    for end in (c.start, c.end)
-                ]
-                for b, c in zip(self.bodies, capsules, strict=False)
-            ]
-        )
-        self._obstacle_ends = np.array(
-            [
-                [
-                    o.position_in_world + o.rotation_in_world @ np.array(end)
-                    for end in (c.start, c.end)
-                ]
-                for o, c in zip(self.obstacles, capsules[len(self.bodies) :], strict=True)
-            ],
-            dtype=float,
-        ).reshape(-1, 2, 3)
-        # None: the body sits at its frame's origin with the frame's axes (no per-tick products)
-        self._in_frame = [
-            None
-            if not b.position_in_frame.any() and np.array_equal(b.rotation_in_frame, np.eye(3))
-            else b.position_in_frame
-            for b in self.bodies
-        ]
-        self._placed_obstacles = [
-            Placed(
-                o.shape,
-                o.shape.coal_geometry(),
-                coal.Transform3s(o.rotation_in_world, o.position_in_world),
-                o.position_in_world,
-                o.rotation_in_world,
-                None,
+        # one GeometryModel: bodies first, then obstacles (placed once, they do not move)
+        self._geometry = pin.GeometryModel()
+        for body in self.bodies:
+            self._geometry.addGeometryObject(
+                pin.GeometryObject(body.name, 0, pin.SE3.Identity(), body.shape.coal_geometry())
             )
-            for o in self.obstacles
+        for obstacle in self.obstacles:
+            placement = pin.SE3(obstacle.rotation_in_world, obstacle.position_in_world)
+            self._geometry.addGeometryObject(
+                pin.GeometryObject(obstacle.name, 0, placement, obstacle.shape.coal_geometry())
+            )
+        nb = len(self.bodies)
+        for pair in pairs:
+            second = pair.second if pair.second_is_body else nb + pair.second
+            self._geometry.addCollisionPair(pin.CollisionPair(pair.first, second))
+        self._data = pin.GeometryData(self._geometry)
+        for request in self._data.distanceRequests:
+            request.enable_signed_distance = True
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess  # module docstring
+        for j, obstacle in enumerate(self.obstacles):
+            self._data.oMg[nb + j] = pin.SE3(obstacle.rotation_in_world, obstacle.position_in_world)
+        # wrappers of the C++ elements, made once (making them per tick costs 0.5 µs each)
+        self._results = list(self._data.distanceResults)
+        self._placements = list(self._data.oMg)[:nb]
+        # body placements in their frames, stacked (bodies, 3, 3) and (bodies, 3)
+        self._rotation_in_frame = np.array([b.rotation_in_frame for b in self.bodies])
+        self._position_in_frame = np.array([b.position_in_frame for b in self.bodies])
+        self._placed_obstacles = [
+            Placed(o.shape, o.position_in_world, o.rotation_in_world, None) for o in self.obstacles
         ]
 
     @staticmethod
@@ -206,14 +182,6 @@ class CollisionModel:
             raise UnknownFrameError(
                 "frame", body.frame, model.frame_names, hint=f"collision body {body.name!r}"
             ) from exc
-
-    @staticmethod
-    def _new_pair(name: str, first: int, second: int, second_is_body: bool) -> _Pair:
-        request = coal.DistanceRequest()
-        request.enable_signed_distance = True
-        request.gjk_tolerance = GJK_TOLERANCE
-        request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess  # module docstring
-        return _Pair(name, first, second, second_is_body, request, coal.DistanceResult())
 
     @property
     def pair_names(self) -> tuple[str, ...]:
@@ -226,99 +194,34 @@ class CollisionModel:
 
     # -- evaluation -------------------------------------------------------------------------------
     def evaluate(
-        self,
-        state: DynamicsState,
-        margin: float = math.inf,
-        derivatives_within: float = math.inf,
+        self, state: DynamicsState, margin: float = math.inf
     ) -> list[PairDistance | FarPair]:
-        """Every pair at ``state``, in ``pair_names`` order: a FarPair without a coal call where
-        the bounding capsules' gap exceeds ``margin`` m; a FarPair with its distance where d
-        exceeds ``derivatives_within`` m; else a PairDistance (d, J_d, drift)."""
+        """Every pair at ``state``, in ``pair_names`` order: a PairDistance (d, J_d, drift) where
+        d is at most ``margin`` m, else a FarPair (d alone)."""
         frames = [state.frame(i) for i in self._frame_ids]
-        bounds = self.lower_bounds(frames)
+        rotations = np.array([f.rotation_in_world for f in frames])
+        positions = np.array([f.position_in_world for f in frames])
+        body_rotations = rotations @ self._rotation_in_frame
+        body_origins = positions + np.einsum("bij,bj->bi", rotations, self._position_in_frame)
+        for placement, rotation, origin in zip(
+            self._placements, body_rotations, body_origins, strict=True
+        ):
+            placement.rotation, placement.translation = rotation, origin
+        pin.computeDistances(self._geometry, self._data)
         placed: dict[int, Placed] = {}
         out: list[PairDistance | FarPair] = []
         nv = self.model.nv
-        for pair, bound in zip(self._pairs, bounds.tolist(), strict=True):
-            if bound > margin:
-                out.append(FarPair(pair.name, bound))
+        for pair, result in zip(self._pairs, self._results, strict=True):
+            distance = result.min_distance
+            if distance > margin:
+                out.append(FarPair(pair.name, distance))
                 continue
-            first = self._place_body(pair.first, frames, placed)
+            for i in (pair.first, pair.second) if pair.second_is_body else (pair.first,):
+                if i not in placed:
+                    shape = self.bodies[i].shape
+                    placed[i] = Placed(shape, body_origins[i], body_rotations[i], frames[i])
             second = (
-                self._place_body(pair.second, frames, placed)
-                if pair.second_is_body
-                else self._placed_obstacles[pair.second]
+                placed[pair.second] if pair.second_is_body else self._placed_obstacles[pair.second]
             )
-            d = None
-            if derivatives_within < math.inf:
-                pair.result.clear()
-                d = float(
-                    coal.distance(
-                        first.geometry, first.transform, second.geometry, second.transform,
-                        pair.request, pair.result,
-                    )
-                )  # fmt: skip
-                if d > derivatives_within:
-                    out.append(FarPair(pair.name, d, d))
-                    continue
-            out.append(pair_distance(pair.name, first, second, pair.request, pair.result, nv, d))
+            out.append(pair_distance(pair.name, placed[pair.first], second, distance, result, nv))
         return out
-
-    def _place_body(self, i: int, frames: list[FrameState], cache: dict[int, Placed]) -> Placed:
-        if i not in cache:
-            body, frame = self.bodies[i], frames[i]
-            rotation, origin = frame.rotation_in_world, frame.position_in_world
-            if self._in_frame[i] is not None:
-                origin = origin + rotation @ body.position_in_frame
-                rotation = rotation @ body.rotation_in_frame
-            transform = coal.Transform3s(rotation, origin)
-            cache[i] = Placed(
-                body.shape, self._body_geometry[i], transform, origin, rotation, frame
-            )
-        return cache[i]
-
-    def lower_bounds(self, frames: list[FrameState]) -> np.ndarray:
-        """The bounding capsules' gap ``|s1 − s2| − R1 − R2`` ≤ d for every pair (pairs,), m,
-        from the bodies' frames (one FrameState per body, in ``bodies`` order)."""
-        rotations = np.array([f.rotation_in_world for f in frames])
-        positions = np.array([f.position_in_world for f in frames])
-        body_ends = positions[:, None, :] + np.einsum(
-            "bij,bkj->bki", rotations, self._ends_in_frame
-        )
-        ends = np.concatenate([body_ends, self._obstacle_ends])
-        first, second = ends[self._first], ends[self._second_stacked]
-        gap = segment_distances(first[:, 0], first[:, 1], second[:, 0], second[:, 1])
-        radii = self._bounds[self._first] + self._bounds[self._second_stacked]
-        return gap - radii - SEGMENT_SLACK
-
-
-def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Distances (k,) m between the segments p1–q1 and p2–q2 (each (k, 3), m), all at once
-    (the clamped closest-point parameters of Ericson, Real-Time Collision Detection §5.1.9)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
-    b = np.einsum("ij,ij->i", d1, d2)
-    c = np.einsum("ij,ij->i", d1, r)
-    f = np.einsum("ij,ij->i", d2, r)
-    tiny = 1e-18
-    safe_a, safe_e = np.where(a > tiny, a, 1.0), np.where(e > tiny, e, 1.0)
-    denom = a * e - b * b
-    # s on the first segment where the lines are not parallel, else 0; then t, then s again
-    s = np.where(
-        denom > 1e-12 * a * e,
-        (b * f - c * e) / np.where(denom > 0, denom, 1.0),
-        0.0,
-    )
-    s = np.where(a > tiny, np.clip(s, 0.0, 1.0), 0.0)
-    t = np.where(e > tiny, (b * s + f) / safe_e, 0.0)
-    s = np.where(
-        t < 0.0,
-        np.clip(-c / safe_a, 0.0, 1.0),
-        np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s),
-    )
-    s = np.where(e > tiny, s, np.clip(-c / safe_a, 0.0, 1.0))  # a point for a second segment
-    s = np.where(a > tiny, s, 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    gap = (p1 + s[:, None] * d1) - (p2 + t[:, None] * d2)
-    return np.sqrt(np.einsum("ij,ij->i", gap, gap))

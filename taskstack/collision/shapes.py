@@ -18,16 +18,7 @@ from taskstack._checks import as_positive
 from taskstack.dynamics import read_only
 from taskstack.errors import TaskError, ValueRangeError
 
-__all__ = [
-    "BoundingCapsule",
-    "Box",
-    "Capsule",
-    "ConvexHull",
-    "RobotShape",
-    "Shape",
-    "Sphere",
-    "bounding_capsule",
-]
+__all__ = ["Box", "Capsule", "ConvexHull", "RobotShape", "Shape", "Sphere"]
 
 #: Witness coordinates closer than this to a capsule end or a box face count as on it, m.
 FEATURE_TOLERANCE = 1e-7
@@ -224,50 +215,3 @@ def _cross(a: Vector, b: Vector) -> Vector:
 Shape = Sphere | Capsule | Box | ConvexHull
 #: Every shape may be a robot body; spheres and capsules keep J_d continuous (spec §7).
 RobotShape = Shape
-
-
-@dataclass(frozen=True)
-class BoundingCapsule:
-    """A capsule holding a shape, for the broad phase: the segment ``start``–``end`` (3,) m in
-    the shape's frame swept by ``radius`` m (a sphere when start = end)."""
-
-    start: tuple[float, float, float]
-    end: tuple[float, float, float]
-    radius: float
-
-
-def bounding_capsule(shape: Shape) -> BoundingCapsule:
-    """A capsule that holds ``shape`` (exact for a sphere or a capsule; a box: along its longest
-    side; a hull: along its vertices' principal axis, ends pulled in as far as the vertices
-    allow)."""
-    if isinstance(shape, Sphere):
-        return BoundingCapsule((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), shape.radius)
-    if isinstance(shape, Capsule):
-        half = 0.5 * shape.length
-        return BoundingCapsule((0.0, 0.0, -half), (0.0, 0.0, half), shape.radius)
-    if isinstance(shape, Box):
-        longest = int(np.argmax(shape.size))
-        end = np.zeros(3)
-        end[longest] = 0.5 * shape.size[longest]
-        others = [s for i, s in enumerate(shape.size) if i != longest]
-        radius = 0.5 * math.hypot(*others)
-        return BoundingCapsule(tuple(-end), tuple(end), radius)  # type: ignore[arg-type]
-    points = shape.vertices
-    centre = points.mean(axis=0)
-    axis = np.linalg.svd(points - centre)[2][0]
-    along = (points - centre) @ axis
-    radial = np.linalg.norm(points - centre - np.outer(along, axis), axis=1)
-    radius = float(radial.max())
-    reach = np.sqrt(np.maximum(radius**2 - radial**2, 0.0))
-    low, high = float(np.min(along + reach)), float(np.max(along - reach))
-    if low > high:  # short and wide: a sphere about the middle
-        low = high = 0.5 * (low + high)
-        radius = float(np.linalg.norm(points - centre - low * axis, axis=1).max())
-    start, end = centre + low * axis, centre + high * axis
-    # round-off: the radius covers every vertex to 1e-12 m
-    segment = end - start
-    length2 = float(segment @ segment)
-    t = np.clip(((points - start) @ segment) / length2, 0.0, 1.0) if length2 > 0 else 0.0
-    reach_all = np.linalg.norm(points - start - np.outer(t, segment), axis=1).max()
-    radius = max(radius, float(reach_all)) + 1e-12
-    return BoundingCapsule(tuple(start), tuple(end), radius)  # type: ignore[arg-type]

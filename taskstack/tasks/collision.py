@@ -14,11 +14,10 @@ level's matrix is then near-singular and its exact inverse blows the torque up (
 UR5 and the Panda); give that level a :class:`~taskstack.activation.SingularFilter` (spec §6), as
 :mod:`taskstack.scenarios.collision` does, or declare bodies that do not overlap.
 
-A pair more than ``broad_phase_margin`` apart (≥ d_s + β_d, so its h is 0 anyway) gets no J_d
-or drift: where its bounding capsules are that far apart it costs no coal call either, and it is
-returned as a block with h = 0, J = 0 and no error (x is its distance where coal measured it,
-else NaN in the logs), so every pair keeps its column in the logs while the hierarchy holds only
-the pairs in their buffers.
+A pair more than ``margin`` apart (≥ d_s + β_d, so its h is 0 anyway) gets no J_d
+or drift (the Python part of the narrow phase): it is returned as a block with h = 0, J = 0, no
+error and x its distance, so every pair keeps its column in the logs while the hierarchy holds
+only the pairs in their buffers.
 """
 
 from __future__ import annotations
@@ -66,8 +65,8 @@ class CollisionAvoidance(TaskGroup):
         ignore_pairs: (body, obstacle) names not to check (a base link standing on a table).
         safety: d_s, m (default 0.05); buffer: β_d, m (default 0.10).
         kp, kv: gains of the push to the buffer's outer edge, 1/s², 1/s (default 400, 40).
-        broad_phase_margin: pairs whose bounding spheres are farther apart than this, m, get no
-            coal call; at least ``safety + buffer`` (default ``safety + buffer + 0.05``).
+        margin: pairs farther apart than this, m, get no J_d or drift (h = 0 for
+            them); at least ``safety + buffer`` (default ``safety + buffer + 0.05``).
 
     Bodies, obstacles and pairs are checked when the task is bound (frame names need the robot).
     """
@@ -83,7 +82,7 @@ class CollisionAvoidance(TaskGroup):
         buffer: float = DEFAULT_BUFFER,
         kp: float = DEFAULT_KP,
         kv: float = DEFAULT_KV,
-        broad_phase_margin: float | None = None,
+        margin: float | None = None,
         name: str | None = None,
     ) -> None:
         super().__init__(name=name)
@@ -107,16 +106,16 @@ class CollisionAvoidance(TaskGroup):
         self.kp = as_positive("kp", kp, allow_zero=True)
         self.kv = as_positive("kv", kv, allow_zero=True)
         edge = self.safety + self.buffer
-        if broad_phase_margin is None:
+        if margin is None:
             margin = edge + DEFAULT_MARGIN_BEYOND_BUFFER
         else:
-            margin = as_positive("broad_phase_margin (m)", broad_phase_margin)
+            margin = as_positive("margin (m)", margin)
             if margin < edge:
                 raise ValueRangeError(
-                    f"broad_phase_margin must be at least safety + buffer = {edge:.4g} m (pairs "
+                    f"margin must be at least safety + buffer = {edge:.4g} m (pairs "
                     f"beyond it are skipped, so it must hold every pair with h > 0), got {margin}"
                 )
-        self.broad_phase_margin = margin
+        self.margin = margin
         self._collision: CollisionModel | None = None
 
     @classmethod
@@ -142,7 +141,7 @@ class CollisionAvoidance(TaskGroup):
             Obstacle("pole", Capsule(0.03, 0.6), np.array([-0.3, 0.4, 0.4]), tilt),
         ]
         self_pairs = [("tip", "arm"), ("tip", "link")] if early != last else [("tip", "arm")]
-        return cls(bodies, obstacles, self_pairs=self_pairs, broad_phase_margin=100.0)
+        return cls(bodies, obstacles, self_pairs=self_pairs, margin=100.0)
 
     def default_name(self) -> str:
         return "collision"
@@ -166,8 +165,7 @@ class CollisionAvoidance(TaskGroup):
     def parts(self, state: DynamicsState, t: float) -> list[TaskPart]:
         edge = self.safety + self.buffer
         out = []
-        margin = self.broad_phase_margin
-        for pair in self.collision_model.evaluate(state, margin, derivatives_within=margin):
+        for pair in self.collision_model.evaluate(state, self.margin):
             if isinstance(pair, FarPair):
                 out.append(
                     TaskPart(
@@ -176,7 +174,7 @@ class CollisionAvoidance(TaskGroup):
                         drift=np.zeros(1),
                         command=np.zeros(1),
                         activation=0.0,
-                        x=None if pair.distance is None else np.array([pair.distance]),
+                        x=np.array([pair.distance]),
                         x_units=("m",),
                     )
                 )
