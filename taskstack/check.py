@@ -67,6 +67,7 @@ class ParityReport:
     simulators: tuple[SimulatorParity, ...]
     dynamics_rtol: float
     step_atol: float
+    loading: tuple[str, ...] = ()  # what loading the robot changed (RobotDescription.notes)
 
     @property
     def passed(self) -> bool:
@@ -79,8 +80,9 @@ class ParityReport:
             f"robot {self.robot}: {self.states} random states; A, b, g relative error (tolerance "
             f"{self.dynamics_rtol:g}), one step against the integrator (tolerance "
             f"{self.step_atol:g} rad, rad/s)",
-            f"  {'simulator':<12} {'A':>9} {'b':>9} {'g':>9} {'step':>9}  result",
         ]
+        lines.extend(f"  loaded: {note}" for note in self.loading)
+        lines.append(f"  {'simulator':<12} {'A':>9} {'b':>9} {'g':>9} {'step':>9}  result")
         for s in self.simulators:
             if s.error is not None:
                 lines.append(f"  {s.simulator:<12} {'—':>9} {'—':>9} {'—':>9} {'—':>9}  FAIL")
@@ -146,7 +148,9 @@ def check_robot(
                 name, description, dynamics, samples, expected_steps, dynamics_rtol, step_atol
             )
         )
-    return ParityReport(description.name, states, tuple(rows), dynamics_rtol, step_atol)
+    return ParityReport(
+        description.name, states, tuple(rows), dynamics_rtol, step_atol, description.notes
+    )
 
 
 def _check_one(

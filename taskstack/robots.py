@@ -37,6 +37,7 @@ class RobotDescription:
         srdf_path: the robot's SRDF (MoveIt's semantic description), if it has one: its
             ``<disable_collisions>`` say which self pairs need no check
             (:func:`taskstack.collision.robot_geometry`).
+        notes: what loading changed, one line each (an MJCF file's armature set to 0, ...).
     """
 
     name: str
@@ -46,6 +47,7 @@ class RobotDescription:
     package_dirs: tuple[Path, ...] = field(default=())
     summary: str = ""
     srdf_path: Path | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         path = Path(self.urdf_path)
@@ -81,13 +83,16 @@ def load(
     RobotDescription (returned as is, but for the overrides).
 
     Args:
-        robot: ``"panda"``, ``"path/to/arm.urdf"``, or a RobotDescription.
+        robot: ``"panda"``, ``"path/to/arm.urdf"``, ``"path/to/arm.xml"`` (MJCF: MuJoCo compiles
+            it and every backend reads its compiled model as a URDF, :mod:`taskstack.mjcf`), or a
+            RobotDescription.
         tool_frame: the end-effector frame; default the registered robot's, or for a file the
             deepest link named like one (``tcp``, ``tool``, ``grasp``, ``end_effector``, ``eef``,
             ``ee``, ``flange``), else the last link after the last movable joint before the tree
             branches.
-        home_q: a configuration (n,), rad; default the registered robot's, or for a file the
-            neutral configuration (0) clipped into the joint limits.
+        home_q: a configuration (n,), rad; default the registered robot's, or for a file its
+            MJCF keyframe ``home`` if it has one, else the neutral configuration (0) clipped
+            into the joint limits.
         package_dirs: directories against which ``package://`` mesh URIs resolve; default for a
             file: its folder and every folder above it (ROS's layout, ``<pkg>/urdf/arm.urdf``).
         fixed_joints: joints of a file to make fixed (a gripper's fingers, a mimic joint): every
@@ -123,7 +128,10 @@ def load(
         )
     elif isinstance(robot, str):
         raise UnknownNameError(
-            "robot", robot, names(), hint="or give the path of a URDF file (robot.urdf)"
+            "robot",
+            robot,
+            names(),
+            hint="or give the path of a URDF or MJCF file (robot.urdf, robot.xml)",
         )
     else:
         raise TaskError(
@@ -164,23 +172,27 @@ def from_urdf(
     repair_inertia: bool = False,
     srdf: str | os.PathLike[str] | None = None,
 ) -> RobotDescription:
-    """The description of the fixed-base arm in the URDF file ``path``, with the defaults of
-    :func:`load` (``name``: the URDF's ``<robot name>``)."""
+    """The description of the fixed-base arm in the URDF or MJCF file ``path``, with the
+    defaults of :func:`load` (``name``: the URDF's ``<robot name>``, the MJCF's file name)."""
     from taskstack.urdf import read_urdf
 
     file = Path(path).expanduser()
     fixed_joints = _names("fixed_joints", fixed_joints)
-    if file.suffix.lower() in MJCF_SUFFIXES:
-        raise TaskError(
-            f"{file}: MJCF robots are not supported yet (every backend reads the robot's URDF); "
-            "give the robot's URDF"
-        )
     if not file.is_file():
         raise TaskError(f"robot file {file} does not exist (or is not a file)")
     file = file.resolve()
     label = f"robot file {file.name!r}"
     dirs = tuple(file.parents) if package_dirs is None else _paths(package_dirs)
     source = file
+    notes: tuple[str, ...] = ()
+    mjcf_home = None
+    if file.suffix.lower() in MJCF_SUFFIXES:
+        from taskstack.mjcf import export_urdf
+        from taskstack.urdf import write_variant
+
+        export = export_urdf(file)
+        notes, mjcf_home = export.notes, export.home_q
+        file = write_variant(file.stem, file, export.root, dirs)
     if fixed_joints or repair_inertia:
         file = _variant(file, tuple(fixed_joints), repair_inertia, dirs, label)
     tree = read_urdf(file, label)
@@ -191,7 +203,11 @@ def from_urdf(
         tool_frame = _last_frame(tree)
     elif tool_frame not in frames:
         raise UnknownNameError("tool frame", tool_frame, frames)
-    if home_q is None:
+    if home_q is None and mjcf_home is not None and len(mjcf_home) == len(tree.movable):
+        lower = np.array([j.lower for j in tree.movable])
+        upper = np.array([j.upper for j in tree.movable])
+        home = np.clip(mjcf_home, lower, upper)  # the MJCF's keyframe "home"
+    elif home_q is None:
         lower = np.array([j.lower for j in tree.movable])
         upper = np.array([j.upper for j in tree.movable])
         bounded = np.isfinite(lower) & np.isfinite(upper)
@@ -210,6 +226,7 @@ def from_urdf(
         summary=f"{tree.name or file.stem} from {source}"
         + (f", fixed: {', '.join(fixed_joints)}" if fixed_joints else ""),
         srdf_path=Path(srdf) if srdf is not None else _srdf_beside(source),
+        notes=notes,
     )
 
 
@@ -351,7 +368,7 @@ def _paths(value: object) -> tuple[Path, ...]:
 
 
 #: Link names that say "end effector", by preference (matched as words or word parts).
-TOOL_NAMES = ("tcp", "tool", "grasp", "end_effector", "eef", "ee", "flange")
+TOOL_NAMES = ("tcp", "tool", "grasp", "end_effector", "eef", "ee", "flange", "attachment")
 
 
 def _last_frame(tree: object) -> str:

@@ -124,7 +124,7 @@ def test_run_takes_a_urdf_path_and_a_tool_frame(tmp_path, capsys):
     metrics = json.loads((tmp_path / "pose_step-ur3-integrator" / "metrics.json").read_text())
     assert metrics["robot"] == "ur3" and "pose:wrist_3_link" in metrics["tasks"]
     assert main(["run", "pose_step", "--robot", "no-such-arm", "--quiet"]) == 2
-    assert "or give the path of a URDF file" in capsys.readouterr().err
+    assert "or give the path of a URDF or MJCF file" in capsys.readouterr().err
 
 
 def test_check_and_run_fix_joints_and_repair_inertias(capsys):

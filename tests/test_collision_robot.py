@@ -196,3 +196,30 @@ def test_robot_geometry_records():
     assert isinstance(geometry, RobotGeometry) and geometry.links[0] == "base_link"
     with pytest.raises(TaskError, match="SRDF not found"):
         robot_geometry(robots.load("arm6"), srdf="/nonexistent.srdf")
+
+
+def test_meshes_as_enclosing_capsules():
+    """meshes="capsule": each mesh's hull inside its capsule (every vertex within the radius of
+    the segment, one at least on it), placed in the link frame; noted with the volume ratio."""
+    description = robots.load("panda")
+    hulls = robot_geometry(description)
+    capsules = robot_geometry(description, meshes="capsule")
+    assert [b.name for b in hulls.bodies] == [b.name for b in capsules.bodies]
+    checked = 0
+    for hull, capsule in zip(hulls.bodies, capsules.bodies, strict=True):
+        if not isinstance(hull.shape, ConvexHull):
+            assert capsule.shape == hull.shape
+            continue
+        assert isinstance(capsule.shape, Capsule)
+        in_link = hull.position_in_frame + hull.shape.vertices @ hull.rotation_in_frame.T
+        local = (in_link - capsule.position_in_frame) @ capsule.rotation_in_frame
+        half = 0.5 * capsule.shape.length
+        axial = np.clip(local[:, 2], -half, half)
+        radial = np.linalg.norm(local - np.outer(axial, [0.0, 0.0, 1.0]), axis=1)
+        assert radial.max() <= capsule.shape.radius + 1e-12
+        assert radial.max() >= capsule.shape.radius - 1e-9  # tight: a vertex on the surface
+        checked += 1
+    assert checked == 9
+    assert sum("enclosed by a capsule" in n for n in capsules.notes) == 9
+    with pytest.raises(TaskError, match="meshes must be 'hull' or 'capsule'"):
+        robot_geometry(description, meshes="box")

@@ -439,11 +439,11 @@ def test_load_a_urdf_by_path_with_defaults_and_overrides():
         robots.load(path, tool_frame="flange")
     with pytest.raises(TaskError, match=r"home_q must be 6 finite numbers"):
         robots.load(path, home_q=[0.0] * 5)
-    with pytest.raises(UnknownNameError, match="or give the path of a URDF file"):
+    with pytest.raises(UnknownNameError, match="or give the path of a URDF or MJCF file"):
         robots.load("ur10")
     with pytest.raises(TaskError, match="does not exist"):
         robots.load("no/such/arm.urdf")
-    with pytest.raises(TaskError, match="MJCF robots are not supported yet"):
+    with pytest.raises(TaskError, match="does not exist"):
         robots.load(path.with_suffix(".xml"))
 
 

@@ -30,6 +30,7 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Literal
 
 import coal
 import numpy as np
@@ -40,7 +41,7 @@ from taskstack.collision.shapes import Box, Capsule, ConvexHull, Shape, Sphere
 from taskstack.errors import CollisionGeometryWarning, TaskError
 from taskstack.robots import RobotDescription
 
-__all__ = ["RobotGeometry", "robot_geometry"]
+__all__ = ["RobotGeometry", "enclosing_capsule", "robot_geometry"]
 
 #: How close a sphere's centre must be to a cylinder's end, and its radius to the cylinder's, for
 #: the three to be read as one capsule, relative to the radius (URDFs round their numbers: the
@@ -133,6 +134,7 @@ def robot_geometry(
     links: Sequence[str] | None = None,
     srdf: str | os.PathLike[str] | bool | None = True,
     self_collision: bool = True,
+    meshes: Literal["hull", "capsule"] = "hull",
 ) -> RobotGeometry:
     """The collision bodies of ``robot``'s ``<collision>`` elements and its self pairs (module
     docstring).
@@ -143,7 +145,13 @@ def robot_geometry(
         srdf: True (default): the robot's ``srdf_path`` if it has one; a path: that SRDF; False or
             None: no SRDF (every non-adjacent pair).
         self_collision: False: no self pairs at all.
+        meshes: ``"hull"``: a mesh becomes its convex hull (tight; flat faces, so J_d jumps where
+            a face turns parallel to the other body: docs/collision.md); ``"capsule"``: the
+            capsule that encloses that hull along its principal axis (strictly convex: J_d
+            continuous; larger, noted with its volume ratio).
     """
+    if meshes not in ("hull", "capsule"):
+        raise TaskError(f"meshes must be 'hull' or 'capsule', got {meshes!r}")
     path = str(robot.urdf_path)
     try:
         model = pin.buildModelFromUrdf(path)
@@ -171,7 +179,14 @@ def robot_geometry(
             continue
         # Pinocchio places geometry in its parent *joint*'s frame; a body sits in its link's
         placement = model.frames[obj.parentFrame].placement.actInv(obj.placement)
-        bodies[index] = RobotBody(name, link, shape, placement.translation, placement.rotation)
+        position, rotation = placement.translation, placement.rotation
+        if meshes == "capsule" and isinstance(shape, ConvexHull):
+            capsule, centre, axes = enclosing_capsule(shape.vertices)
+            ratio = _capsule_volume(capsule) / float(shape.coal_geometry().computeVolume())
+            notes.append(f"{obj.name} (link {link}): mesh enclosed by a capsule ({ratio:.2f}× "
+                         "its hull's volume)")  # fmt: skip
+            shape, position, rotation = capsule, position + rotation @ centre, rotation @ axes
+        bodies[index] = RobotBody(name, link, shape, position, rotation)
 
     if links is not None:
         known = sorted({b.frame for b in bodies.values()})
@@ -220,6 +235,36 @@ def robot_geometry(
         b.frame: model.names[geometry.geometryObjects[i].parentJoint] for i, b in bodies.items()
     }
     return RobotGeometry(tuple(bodies.values()), tuple(pairs), pairs_from, tuple(notes), moved_by)
+
+
+def enclosing_capsule(points: np.ndarray) -> tuple[Capsule, np.ndarray, np.ndarray]:
+    """A capsule holding ``points`` (k, 3), m: along their principal axis, radius the largest
+    distance from that axis, ends pulled in as far as the points allow. Returns the Capsule, its
+    centre (3,) and its axes (3, 3) (z along the segment) in the points' frame."""
+    centre = points.mean(axis=0)
+    axis = np.linalg.svd(points - centre)[2][0]
+    along = (points - centre) @ axis
+    radial = np.linalg.norm(points - centre - np.outer(along, axis), axis=1)
+    radius = float(radial.max())
+    reach = np.sqrt(np.maximum(radius**2 - radial**2, 0.0))
+    low, high = float(np.min(along + reach)), float(np.max(along - reach))
+    if high - low < 1e-9:  # short and wide: a short capsule about the middle
+        middle = 0.5 * (low + high)
+        low, high = middle - 5e-10, middle + 5e-10
+    start, end = centre + low * axis, centre + high * axis
+    segment = end - start
+    t = np.clip(((points - start) @ segment) / float(segment @ segment), 0.0, 1.0)
+    radius = float(np.linalg.norm(points - start - np.outer(t, segment), axis=1).max()) + 1e-12
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, axis)
+    x /= np.linalg.norm(x)
+    axes = np.column_stack([x, np.cross(axis, x), axis])
+    return Capsule(radius, float(np.linalg.norm(segment))), 0.5 * (start + end), axes
+
+
+def _capsule_volume(capsule: Capsule) -> float:
+    r = capsule.radius
+    return np.pi * r * r * capsule.length + 4.0 / 3.0 * np.pi * r**3
 
 
 def _body_name(name: str) -> str:

@@ -152,7 +152,7 @@ class ConvexHull:
         for p in points:
             stored.append(p)
         try:
-            geometry = coal.ConvexBase.convexHull(stored, False, "Qt")
+            geometry = coal.ConvexBase.convexHull(stored, True, "Qt")  # faces kept: volume
         except Exception as exc:  # qhull's errors come as RuntimeError or ValueError
             raise TaskError(
                 f"coal could not build the convex hull of {len(points)} points: {exc}"

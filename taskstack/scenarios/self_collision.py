@@ -16,6 +16,8 @@ The collision level has a SingularFilter (spec §6): pairs of one link against b
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from taskstack.activation import SingularFilter
@@ -23,7 +25,8 @@ from taskstack.collision import Box, Obstacle, robot_geometry
 from taskstack.references import MinimumJerk
 from taskstack.scenarios import Scenario, ScenarioContext
 from taskstack.stack import Level, Stack
-from taskstack.tasks import CollisionAvoidance, JointPosture, Pose
+from taskstack.tasks import CollisionAvoidance, JointPosture, JointVelocityLimits, Pose
+from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 
 __all__ = ["SELF_COLLISION", "reach_in_stack", "table"]
 
@@ -44,8 +47,17 @@ def table() -> Obstacle:
     return Obstacle("table", Box(TABLE_SIZE), np.array([0.0, 0.0, -0.5 * TABLE_SIZE[2]]))
 
 
-def reach_in_stack(context: ScenarioContext, *, avoid: bool = True) -> Stack:
-    """Collision avoidance (if ``avoid``: self pairs and the table) > tool pose reaching in and
+def reach_in_stack(
+    context: ScenarioContext,
+    *,
+    avoid: bool = True,
+    guard_velocity: bool = False,
+    kp: float = DEFAULT_KP,
+    kv: float = DEFAULT_KV,
+    meshes: Literal["hull", "capsule"] = "hull",
+) -> Stack:
+    """Collision avoidance (if ``avoid``: self pairs and the table; gains ``kp``, ``kv`` of every
+    pair; with JointVelocityLimits beside it if ``guard_velocity``) > tool pose reaching in and
     down > joint posture."""
     start = context.frame()
     p0, rotation0 = np.array(start.position_in_world), np.array(start.rotation_in_world)
@@ -57,7 +69,7 @@ def reach_in_stack(context: ScenarioContext, *, avoid: bool = True) -> Stack:
         Level([JointPosture(context.q0)], name="posture"),
     ]
     if avoid:
-        geometry = robot_geometry(context.robot)
+        geometry = robot_geometry(context.robot, meshes=meshes)
         base = [b.name for b in geometry.bodies if geometry.moved_by.get(b.frame) == "universe"]
         avoidance = CollisionAvoidance(
             geometry,
@@ -65,9 +77,12 @@ def reach_in_stack(context: ScenarioContext, *, avoid: bool = True) -> Stack:
             ignore_pairs=[(name, "table") for name in base],
             safety=SAFETY,
             buffer=BUFFER,
+            kp=kp,
+            kv=kv,
         )
+        top = [avoidance, JointVelocityLimits()] if guard_velocity else [avoidance]
         singular = SingularFilter(SIGMA_HIGH, SIGMA_LOW)
-        levels.insert(0, Level([avoidance], name="collision", singular=singular))
+        levels.insert(0, Level(top, name="collision", singular=singular))
     return Stack(levels)
 
 
