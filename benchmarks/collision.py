@@ -7,7 +7,7 @@ Prints, in µs per tick (median and p99 over the run's ticks, ``time.perf_counte
 
 * distances of every pair: the bodies placed, one ``pinocchio.computeDistances`` (coal in C++);
 * the task's evaluation: those distances, then J_d and the drift of the pairs within the task's
-  margin (safety + buffer + 0.05 m);
+  margin (safety + buffer);
 * baselines measured in the same run: coal's Python binding called pair by pair (distances
   only), and every pair with J_d and the drift.
 
@@ -31,7 +31,6 @@ from taskstack.errors import VelocityLimitWarning
 from taskstack.plugins import registry
 from taskstack.scenarios import run_scenario
 from taskstack.scenarios.self_collision import BUFFER, SAFETY, table
-from taskstack.tasks.collision import DEFAULT_MARGIN_BEYOND_BUFFER
 
 
 def _times(call: Callable[[DynamicsState], object], states: list[DynamicsState]) -> np.ndarray:
@@ -63,7 +62,7 @@ def main() -> None:
     )
     pick = np.linspace(0, len(log.q) - 1, args.ticks).astype(int)
     states = [dynamics.compute(log.q[i], log.dq[i], model.frames()) for i in pick]
-    margin = SAFETY + BUFFER + DEFAULT_MARGIN_BEYOND_BUFFER
+    margin = SAFETY + BUFFER  # the task's default
     bodies = {b.name: b for b in model.bodies}
     others = {o.name: o for o in model.obstacles}
     requests = []

@@ -456,3 +456,18 @@ def _witness_faces(collision, state, pair) -> list[int]:
     gap = body.shape.face_normals @ local + body.shape.face_offsets
     normals = body.shape.face_normals[np.abs(gap) < 1e-6]
     return list(range(np.linalg.matrix_rank(normals, tol=1e-6))) if len(normals) else []
+
+
+def test_a_pair_no_joint_moves_is_left_out(arm6, dynamics):
+    """A base-link body inside an obstacle: J_d = 0 at every state, so h = 0 (no zero row in the
+    top level), its distance still logged, τ exactly that of the stack without it."""
+    base = RobotBody("plinth", "base_link", Sphere(0.05))
+    table = Obstacle("table", Box((1.0, 1.0, 0.1)), np.array([0.0, 0.0, -0.02]))
+    task = CollisionAvoidance([base], [table])
+    posture = arm6.home_q + 0.1
+    with_group = Controller(arm6, Stack([Level([task]), [JointPosture(posture)]]))
+    without = Controller(arm6, Stack([[JointPosture(posture)]]))
+    record = with_group.compute(arm6.home_q, np.zeros(6), 0.0)
+    part = record.tasks["collision:plinth~table"]
+    assert part.activation == 0.0 and part.x[0] < 0.0  # in penetration, and left out
+    np.testing.assert_array_equal(record.tau, without.compute(arm6.home_q, np.zeros(6), 0.0).tau)

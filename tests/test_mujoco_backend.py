@@ -10,11 +10,11 @@ backend, branched robots with a ``<mimic>``, divergence detection, viewer, packa
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -33,10 +33,8 @@ from taskstack.plugins import registry
 from taskstack.robots import RobotDescription
 from taskstack_mujoco import MujocoDynamics, MujocoSimulator, NoDisplayError
 from taskstack_mujoco.model import (
-    COMPILER_OPTIONS,
     build_model,
     load_mujoco,
-    mujoco_urdf_text,
 )
 
 ROBOTS = sorted(registry().robots)
@@ -108,23 +106,23 @@ def test_compiled_model_options(name):
     assert limited.opt.disableflags == model.opt.disableflags & ~int(flags.mjDSBL_LIMIT)
 
 
-def test_compiler_element_is_replaced_and_merged(arm6):
+def test_the_urdfs_own_mujoco_settings_are_overridden(arm6, tmp_path):
+    """A URDF's own <mujoco><compiler> (fusestatic, discardvisual, inertiafromgeom) does not
+    change the model: the spec's settings are forced after MuJoCo reads the file."""
     text = arm6.urdf_path.read_text()
     assert "<mujoco" not in text  # robot descriptions carry no simulator settings
-    injected = mujoco_urdf_text(text, arm6.urdf_path)
-    assert ET.fromstring(injected).find("mujoco/compiler").attrib == COMPILER_OPTIONS
-    # a URDF's own <mujoco> elements are merged into one; the forced options override its own
     own = (
-        '<robot name="arm6">\n  <mujoco><compiler fusestatic="true" angle="radian"/></mujoco>'
-        '<mujoco><option timestep="0.01"/></mujoco>'
+        '<robot name="arm6">\n  <mujoco><compiler fusestatic="true" discardvisual="false" '
+        'inertiafromgeom="true" balanceinertia="true"/></mujoco>'
     )
-    out = mujoco_urdf_text(text.replace('<robot name="arm6">', own), arm6.urdf_path)
-    blocks = ET.fromstring(out).findall("mujoco")
-    assert len(blocks) == 1
-    assert blocks[0].find("compiler").attrib == {**COMPILER_OPTIONS, "angle": "radian"}
-    assert blocks[0].find("option").attrib == {"timestep": "0.01"}
-    bare = mujoco_urdf_text('<robot name="r"><link name="a"/></robot>', Path("/r.urdf"))
-    assert ET.fromstring(bare).find("mujoco/compiler").attrib == COMPILER_OPTIONS
+    urdf = tmp_path / "arm6.urdf"
+    urdf.write_text(text.replace('<robot name="arm6">', own))
+    plain, *_ = build_model(arm6)
+    overridden, *_ = build_model(dataclasses.replace(arm6, urdf_path=urdf))
+    assert overridden.nbody == plain.nbody  # tool0 kept as a body (fusestatic off)
+    assert overridden.ngeom == plain.ngeom  # no visuals
+    np.testing.assert_array_equal(overridden.body_mass, plain.body_mass)
+    np.testing.assert_array_equal(overridden.body_inertia, plain.body_inertia)
 
 
 def test_branching_tree_joint_order_and_independent_joints(tmp_path):

@@ -1,16 +1,19 @@
 """Build a MuJoCo model from a robot description, once, at set-up, and map its joints by name.
 
 The URDF is read twice: by :func:`taskstack.urdf.read_urdf` (joint order, frames, limits; no MuJoCo
-needed) and by MuJoCo's own URDF importer, after :func:`mujoco_urdf_text` has set the compiler
-options that make MuJoCo's model the rigid-body model Pinocchio builds from the same file (robot
-descriptions carry no simulator settings; these are forced here, whatever the URDF says):
+needed) and by MuJoCo's own URDF importer into an ``MjSpec``, which :func:`mujoco_spec` then edits
+so that MuJoCo's model is the rigid-body model Pinocchio builds from the same file (robot
+descriptions carry no simulator settings; these are forced here, whatever the URDF's own
+``<mujoco>`` element says):
 
-* ``discardvisual="true"``: collision geometry only (visual meshes, often COLLADA, are not loaded);
-* ``fusestatic="false"``: links on fixed joints (``tool0``) stay bodies, so they can be frames;
-* ``strippath="false"``: mesh paths are used as written (they are made absolute here);
-* ``inertiafromgeom="false"``, ``balanceinertia="false"``: the URDF ``<inertial>`` is used unchanged
-  (but for a link on a joint without mass, which MuJoCo refuses: it gets :data:`MASSLESS_BODY` in
-  the ``MjSpec`` before compiling, reported in the simulator's ``normalisation``).
+* ``compiler.discardvisual``: collision geometry only (visual meshes, often COLLADA, not loaded);
+* ``compiler.fusestatic`` off: links on fixed joints (``tool0``) stay bodies, so they can be frames;
+* ``strippath`` off and every mesh file made an absolute path (``package://`` resolved);
+* ``compiler.inertiafromgeom`` and ``balanceinertia`` off: the URDF ``<inertial>`` is used unchanged
+  (but for a link on a joint without mass, which MuJoCo refuses: it gets :data:`MASSLESS_BODY`);
+* collision meshes MuJoCo has no decoder for (COLLADA) deleted from the spec.
+
+Each change to the robot's model is reported in the simulator's ``normalisation``.
 
 After compiling, joint damping, armature and dry friction are zeroed (the controller's model has
 none), ``opt.timestep`` is set to dt, and these constraint families are disabled:
@@ -33,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -51,33 +53,19 @@ if TYPE_CHECKING:
     import mujoco
 
 __all__ = [
-    "COMPILER_OPTIONS",
     "MIN_MUJOCO",
     "JointMap",
     "body_ids",
     "build_model",
     "load_mujoco",
     "model_info",
-    "mujoco_urdf_text",
+    "mujoco_spec",
 ]
 
-#: Attributes forced on ``<mujoco><compiler/></mujoco>`` (other compiler attributes are kept).
-COMPILER_OPTIONS = {
-    "discardvisual": "true",
-    "fusestatic": "false",
-    "strippath": "false",
-    "inertiafromgeom": "false",
-    "balanceinertia": "false",
-}
 #: MuJoCo refuses a body on a joint without mass or inertia (Pinocchio and PyBullet take it): such
 #: a link gets this mass, kg, and diagonal inertia, kg·m², in MuJoCo's spec (reported), a change of
 #: the dynamics far below any tolerance.
 MASSLESS_BODY = (1e-12, 1e-14)
-
-_COMMENT = re.compile(r"<!--.*?-->", re.S)
-_MUJOCO_BLOCK = re.compile(r"<mujoco\b[^>]*?/>|<mujoco\b[^>]*>.*?</mujoco\s*>", re.S)
-_ROBOT_TAG = re.compile(r"<robot\b[^>]*?(?<!/)>", re.S)
-_MESH_FILENAME = re.compile(r"(<mesh\b[^>]*?\bfilename\s*=\s*)(\"[^\"]*\"|'[^']*')", re.S)
 
 
 #: Oldest mujoco with ``mj_fullM(m, d, dst)`` (3.10) and the corrected ``mj_jacDot`` (3.3.1).
@@ -103,46 +91,55 @@ def load_mujoco() -> ModuleType:
     return mujoco
 
 
-def mujoco_urdf_text(
-    urdf_text: str, urdf_path: Path, package_dirs: tuple[Path, ...] = (), label: str = ""
-) -> str:
-    """The URDF text MuJoCo compiles: ``<mujoco><compiler/>`` set to :data:`COMPILER_OPTIONS`.
-
-    Args:
-        urdf_text: the text of the URDF file ``urdf_path``.
-        urdf_path: where it is (relative mesh paths are relative to its folder).
-        package_dirs: directories for ``package://`` mesh URIs.
-        label: what error messages start with, e.g. ``"robot 'ur5'"``.
-
-    An existing ``<mujoco>`` element is replaced; its other children and compiler attributes are
-    kept. Mesh filenames become absolute paths of existing files
-    (:func:`taskstack.urdf.resolve_mesh`; TaskError naming the URDF if one is missing). Comments are
-    dropped.
-    """
-    text = _COMMENT.sub("", urdf_text)
-    block = ET.Element("mujoco")
-    for existing in _MUJOCO_BLOCK.findall(text):
-        block.extend(list(ET.fromstring(existing)))
-    compiler = block.find("compiler")
-    if compiler is None:
-        compiler = ET.SubElement(block, "compiler")
-    for key, value in COMPILER_OPTIONS.items():
-        compiler.set(key, value)
-    text = _MUJOCO_BLOCK.sub("", text)
-    robot_tag = _ROBOT_TAG.search(text)
-    if robot_tag is None:
-        where = f"{label}: {urdf_path}" if label else str(urdf_path)
-        raise TaskError(f"{where} is not a URDF: no <robot> element")
-    text = (
-        text[: robot_tag.end()] + ET.tostring(block, encoding="unicode") + text[robot_tag.end() :]
-    )
-
-    def absolute(match: re.Match[str]) -> str:
-        quote, filename = match.group(2)[0], match.group(2)[1:-1]
-        resolved = resolve_mesh(filename, urdf_path, package_dirs, label)
-        return f"{match.group(1)}{quote}{resolved}{quote}"
-
-    return _MESH_FILENAME.sub(absolute, text)
+def mujoco_spec(
+    mj: ModuleType, robot: RobotDescription, tree: UrdfTree, label: str
+) -> tuple[mujoco.MjSpec, list[str]]:
+    """MuJoCo's spec of ``robot``'s URDF, edited as the module docstring says, and one line per
+    change to the robot's model."""
+    path = Path(robot.urdf_path)
+    try:
+        spec = mj.MjSpec.from_file(str(path))
+    except ValueError as exc:
+        raise TaskError(f"{label}: MuJoCo could not read {path}: {exc}") from None
+    spec.compiler.discardvisual = True
+    spec.compiler.fusestatic = False
+    spec.compiler.inertiafromgeom = mj.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.balanceinertia = False
+    spec.strippath = False
+    changes: list[str] = []
+    undecodable = set()
+    for mesh in spec.meshes:
+        mesh.file = str(resolve_mesh(mesh.file, path, tuple(robot.package_dirs), label))
+        if mesh.file.lower().endswith(UNDECODABLE_MESHES):
+            undecodable.add(mesh.name)
+    for geom in list(spec.geoms):
+        if geom.type == mj.mjtGeom.mjGEOM_MESH and geom.meshname in undecodable:
+            body = geom.parent.name
+            changes.append(
+                f"link {body!r}: collision mesh {geom.meshname}.dae left out (MuJoCo reads no "
+                "COLLADA; contacts are off, the viewer shows no collision)"
+            )
+            spec.delete(geom)
+    for mesh in [m for m in spec.meshes if m.name in undecodable]:
+        spec.delete(mesh)
+    links = {link.name: link for link in tree.links}
+    for body in spec.bodies:
+        link = links.get(body.name)
+        if link is None or not len(body.joints):
+            continue
+        if link.mass == 0.0:
+            body.mass = MASSLESS_BODY[0]
+            changes.append(
+                f"link {body.name!r}: no mass in the URDF, on a joint; MuJoCo, which needs "
+                f"one, gets {MASSLESS_BODY[0]:g} kg"
+            )
+        if not link.has_inertia:
+            body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
+            changes.append(
+                f"link {body.name!r}: no inertia in the URDF, on a joint; MuJoCo, which needs "
+                f"one, gets {MASSLESS_BODY[1]:g} kg·m²"
+            )
+    return spec, changes
 
 
 @dataclass(frozen=True)
@@ -177,30 +174,9 @@ def build_model(
     dt = as_positive("dt", dt)
     label = f"robot {robot.name!r}"
     path = Path(robot.urdf_path)
-    urdf_text = read_urdf_text(path, label)
-    tree = parse_urdf(urdf_text, path, label)
-    text = mujoco_urdf_text(urdf_text, path, tuple(robot.package_dirs), label)
-    text, dropped = _drop_undecodable_collisions(text)
-    changes = list(dropped)
+    tree = parse_urdf(read_urdf_text(path, label), path, label)
+    spec, changes = mujoco_spec(mj, robot, tree, label)
     try:
-        spec = mj.MjSpec.from_string(text)
-        links = {link.name: link for link in tree.links}
-        for body in spec.bodies:
-            link = links.get(body.name)
-            if link is None or not len(body.joints):
-                continue
-            if link.mass == 0.0:
-                body.mass = MASSLESS_BODY[0]
-                changes.append(
-                    f"link {body.name!r}: no mass in the URDF, on a joint; MuJoCo, which needs "
-                    f"one, gets {MASSLESS_BODY[0]:g} kg"
-                )
-            if not link.has_inertia:
-                body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
-                changes.append(
-                    f"link {body.name!r}: no inertia in the URDF, on a joint; MuJoCo, which needs "
-                    f"one, gets {MASSLESS_BODY[1]:g} kg·m²"
-                )
         model = spec.compile()
     except ValueError as exc:
         raise TaskError(f"{label}: MuJoCo could not compile {path}: {exc}") from None
@@ -224,27 +200,6 @@ def build_model(
 
 #: Mesh formats MuJoCo cannot read (visuals are discarded anyway; contacts are off).
 UNDECODABLE_MESHES = (".dae",)
-
-
-def _drop_undecodable_collisions(text: str) -> tuple[str, tuple[str, ...]]:
-    """The URDF text without the ``<collision>`` elements whose mesh MuJoCo has no decoder for
-    (COLLADA), and one line per element dropped. Contacts are disabled, so collision geometry
-    only shows in the viewer."""
-    root = ET.fromstring(text)
-    dropped = []
-    for link in root.iter("link"):
-        for collision in link.findall("collision"):
-            mesh = collision.find("geometry/mesh")
-            filename = "" if mesh is None else mesh.get("filename", "")
-            if filename.lower().endswith(UNDECODABLE_MESHES):
-                link.remove(collision)
-                dropped.append(
-                    f"link {link.get('name')!r}: collision mesh {Path(filename).name} left out "
-                    "(MuJoCo reads no COLLADA; contacts are off, the viewer shows no collision)"
-                )
-    if not dropped:
-        return text, ()
-    return ET.tostring(root, encoding="unicode"), tuple(dropped)
 
 
 def model_info(robot: RobotDescription, tree: UrdfTree) -> ModelInfo:

@@ -25,7 +25,7 @@ Pinocchio, MuJoCo and PyBullet all load as is, with the same rigid-body dynamics
 
 The prepared file carries no simulator settings (a ``<mujoco>`` element of the source is kept as it
 is): each simulator backend sets its engine up itself, e.g. the MuJoCo backend forces its compiler
-options (:data:`taskstack_mujoco.model.COMPILER_OPTIONS`) whatever the URDF says.
+settings (:func:`taskstack_mujoco.model.mujoco_spec`) whatever the URDF says.
 
 Cache. A prepared file is written once into the cache directory (``$XDG_CACHE_HOME/taskstack/robots``
 or ``~/.cache/taskstack/robots``), atomically, under a name holding a hash of the source URDF, of

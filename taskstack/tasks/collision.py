@@ -8,6 +8,11 @@ robot body × robot body) the block is ``x = d``, the signed distance (m), ``J =
 ``d_s + β_d``, C¹ between), and command ``f* = kp (d_s + β_d − d) − kv ḋ``: pushed out to the
 buffer's outer edge while it fades. Error (logs): ``d_s + β_d − d``; ``x_desired = d_s + β_d``.
 
+A pair no joint can move (J_d below ``NULL_JACOBIAN``: a base link on the table; a capsule turning
+about its own axis over a plane) is left out of the hierarchy (h = 0), its distance still logged:
+a zero row in the top level only makes its matrix singular (measured: the torque toggling by
+20 N·m between ticks on Franka's capsule model, whose link1 capsule reaches below the base).
+
 Put the group at the top level, with the joint limits. Bodies that overlap (a tool sphere and
 finger pads inside it) give pairs with nearly parallel J_d rows and different commands: the
 level's matrix is then near-singular and its exact inverse blows the torque up (measured on the
@@ -49,9 +54,9 @@ __all__ = ["CollisionAvoidance"]
 DEFAULT_SAFETY = 0.05
 #: Buffer width β_d beyond the safety distance, m: h = 0 from d_s + β_d.
 DEFAULT_BUFFER = 0.10
-#: How far beyond d_s + β_d the broad phase still hands pairs to coal, m (so that the logs show
-#: the distance a little before a pair enters its buffer).
-DEFAULT_MARGIN_BEYOND_BUFFER = 0.05
+#: A pair whose J_d is below this everywhere, m/rad, is left out (h = 0): no joint moves its
+#: distance, and a zero row only makes the level singular (its distance is still logged).
+NULL_JACOBIAN = 1e-9
 
 
 class CollisionAvoidance(TaskGroup):
@@ -66,7 +71,7 @@ class CollisionAvoidance(TaskGroup):
         safety: d_s, m (default 0.05); buffer: β_d, m (default 0.10).
         kp, kv: gains of the push to the buffer's outer edge, 1/s², 1/s (default 400, 40).
         margin: pairs farther apart than this, m, get no J_d or drift (h = 0 for
-            them); at least ``safety + buffer`` (default ``safety + buffer + 0.05``).
+            them); at least ``safety + buffer`` (the default).
 
     Bodies, obstacles and pairs are checked when the task is bound (frame names need the robot).
     """
@@ -107,7 +112,7 @@ class CollisionAvoidance(TaskGroup):
         self.kv = as_positive("kv", kv, allow_zero=True)
         edge = self.safety + self.buffer
         if margin is None:
-            margin = edge + DEFAULT_MARGIN_BEYOND_BUFFER
+            margin = edge
         else:
             margin = as_positive("margin (m)", margin)
             if margin < edge:
@@ -180,13 +185,16 @@ class CollisionAvoidance(TaskGroup):
                 )
                 continue
             d = pair.distance
+            # a pair whose distance no joint can change (a base link on the table, a link turning
+            # about its own axis of symmetry) would be a zero row: left out of the hierarchy
+            movable = float(np.abs(pair.jacobian).max()) > NULL_JACOBIAN
             out.append(
                 TaskPart(
                     name=pair.name,
                     jacobian=pair.jacobian,
                     drift=np.array([pair.drift]),
                     command=np.array([self.kp * (edge - d) - self.kv * pair.rate]),
-                    activation=distance_activation(d, self.safety, self.buffer),
+                    activation=distance_activation(d, self.safety, self.buffer) if movable else 0.0,
                     error=np.array([edge - d]),
                     x=np.array([d]),
                     x_desired=np.array([edge]),
