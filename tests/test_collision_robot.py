@@ -223,3 +223,48 @@ def test_meshes_as_enclosing_capsules():
     assert sum("enclosed by a capsule" in n for n in capsules.notes) == 9
     with pytest.raises(TaskError, match="meshes must be 'hull' or 'capsule'"):
         robot_geometry(description, meshes="box")
+
+
+def test_bad_input_is_named(tmp_path):
+    """A flat mesh is skipped with a warning naming it; a malformed SRDF, or one naming links the
+    robot lacks, is named; a single link name is one name."""
+    from taskstack.errors import CollisionGeometryWarning
+
+    plate = tmp_path / "plate.stl"
+    plate.write_text(
+        "solid p\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n"
+        "endloop\nendfacet\nfacet normal 0 0 1\nouter loop\nvertex 1 0 0\nvertex 1 1 0\n"
+        "vertex 0 1 0\nendloop\nendfacet\nendsolid p\n"
+    )
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(
+        """<robot name="two">
+  <link name="base"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01"
+    ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="arm"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01"
+    ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><mesh filename="plate.stl"/></geometry></collision>
+    <collision><origin xyz="0 0 0.3"/><geometry><sphere radius="0.05"/></geometry></collision>
+  </link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+</robot>"""
+    )
+    description = robots.load(urdf)
+    with pytest.warns(CollisionGeometryWarning, match=r"arm_0 \(link arm\).*plane.*skipped"):
+        geometry = robot_geometry(description)
+    assert [b.name for b in geometry.bodies] == ["base_0", "arm_1"]
+    with pytest.warns(CollisionGeometryWarning):
+        only_arm = robot_geometry(description, links="arm")  # one name, not its letters
+    assert [b.frame for b in only_arm.bodies] == ["arm"]
+    broken = tmp_path / "two.srdf"
+    broken.write_text("<robot name='two'><disable_collisions link1='base'")
+    with pytest.raises(TaskError, match="cannot read the SRDF"):
+        robot_geometry(description, srdf=broken)  # raised before the plate's warning
+    other = tmp_path / "other.srdf"
+    other.write_text(
+        "<robot name='x'><disable_collisions link1='hand' link2='base' reason='Adjacent'/></robot>"
+    )
+    with pytest.warns(CollisionGeometryWarning, match="links the robot does not have: hand"):
+        robot_geometry(description, srdf=other)

@@ -112,7 +112,7 @@ def pair_distance(
     witnesses and normal) are coal's answer for ``first`` and ``second`` (module docstring).
     The 3-vector algebra runs on Python floats: numpy's per-call cost dominates at this size."""
     p1, p2 = result.getNearestPoint1(), result.getNearestPoint2()
-    normal = _unit(result.normal.tolist())
+    normal = _normal(result.normal.tolist(), p1, p2, first, second)
     r1, r2 = first.shape.core_radius, second.shape.core_radius
     rho = distance + r1 + r2  # core distance, = nᵀ(a2 − a1)
 
@@ -210,6 +210,19 @@ def free_axes(placed: Placed, core: Vector) -> list[Vector]:
         for a, size in zip(axes, shape.size, strict=True)
         if abs(_dot((a[0], a[1], a[2]), relative)) < 0.5 * size - FEATURE_TOLERANCE
     ]
+
+
+def _normal(
+    normal: list[float], p1: np.ndarray, p2: np.ndarray, first: Placed, second: Placed
+) -> Vector:
+    """coal's unit normal; where coal has none (cores that meet: two capsule axes crossing), the
+    direction from the first witness to the second, else from the first body's origin to the
+    second's, else world z: d is 0 or the cores overlap there, and any unit direction is a
+    subgradient of it."""
+    for candidate in (normal, (p2 - p1).tolist(), (second.origin - first.origin).tolist()):
+        if math.sqrt(_dot(candidate, candidate)) > 1e-12:  # type: ignore[arg-type]
+            return _unit(candidate)
+    return (0.0, 0.0, 1.0)
 
 
 def _unit(v: list[float]) -> Vector:

@@ -37,6 +37,10 @@ from taskstack.errors import TaskError, UnknownFrameError
 
 __all__ = ["CollisionModel", "FarPair"]
 
+#: EPA tolerance (penetration depth) of coal's requests, m, and its iteration bound. coal's 1e-6
+#: default puts the witness on the wrong feature often enough to make drifts wrong by m/s²
+#: (measured on the Panda's hulls in penetration; 1e-9 costs 15 % more per penetrating pair).
+EPA_TOLERANCE, EPA_MAX_ITERATIONS = 1e-9, 256
 #: GJK tolerance of coal's requests (pairs without a closed form: those with a box or a hull), m.
 GJK_TOLERANCE = 1e-10
 
@@ -161,6 +165,7 @@ class CollisionModel:
         for request in self._data.distanceRequests:
             request.enable_signed_distance = True
             request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance, request.epa_max_iterations = EPA_TOLERANCE, EPA_MAX_ITERATIONS
             request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess  # module docstring
         for j, obstacle in enumerate(self.obstacles):
             self._data.oMg[nb + j] = pin.SE3(obstacle.rotation_in_world, obstacle.position_in_world)

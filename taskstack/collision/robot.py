@@ -38,7 +38,7 @@ import pinocchio as pin
 
 from taskstack.collision.bodies import RobotBody
 from taskstack.collision.shapes import Box, Capsule, ConvexHull, Shape, Sphere
-from taskstack.errors import CollisionGeometryWarning, TaskError
+from taskstack.errors import CollisionGeometryWarning, TaskError, TaskstackError
 from taskstack.robots import RobotDescription
 
 __all__ = ["RobotGeometry", "enclosing_capsule", "robot_geometry"]
@@ -172,7 +172,10 @@ def robot_geometry(
         if index in merged.capsules:
             shape: Shape | None = merged.capsules[index]
         else:
-            shape, note = _shape_of(obj.geometry)
+            try:
+                shape, note = _shape_of(obj.geometry)
+            except TaskstackError as exc:  # a flat mesh, a box with a zero side
+                shape, note = None, f"{exc}; skipped"
             if note:
                 notes.append(f"{obj.name} (link {link}): {note}")
         if shape is None:
@@ -188,6 +191,8 @@ def robot_geometry(
             shape, position, rotation = capsule, position + rotation @ centre, rotation @ axes
         bodies[index] = RobotBody(name, link, shape, position, rotation)
 
+    if isinstance(links, str):
+        links = [links]
     if links is not None:
         known = sorted({b.frame for b in bodies.values()})
         unknown = [name for name in links if name not in known]
@@ -206,7 +211,13 @@ def robot_geometry(
         if srdf_path is not None:
             if not Path(srdf_path).is_file():
                 raise TaskError(f"robot {robot.name!r}: SRDF not found at {srdf_path}")
-            pin.removeCollisionPairs(model, geometry, str(srdf_path))
+            _check_srdf_links(Path(srdf_path), {f.name for f in model.frames}, robot.name)
+            try:
+                pin.removeCollisionPairs(model, geometry, str(srdf_path))
+            except RuntimeError as exc:
+                raise TaskError(
+                    f"robot {robot.name!r}: cannot read the SRDF {srdf_path}: {exc}"
+                ) from None
             pairs_from = f"SRDF {srdf_path}"
         else:
             pairs_from = "every non-adjacent pair"
@@ -265,6 +276,31 @@ def enclosing_capsule(points: np.ndarray) -> tuple[Capsule, np.ndarray, np.ndarr
 def _capsule_volume(capsule: Capsule) -> float:
     r = capsule.radius
     return np.pi * r * r * capsule.length + 4.0 / 3.0 * np.pi * r**3
+
+
+def _check_srdf_links(path: Path, frames: set[str], robot: str) -> None:
+    """A CollisionGeometryWarning naming the links of the SRDF's ``<disable_collisions>`` that
+    the robot does not have (Pinocchio skips them silently: the pairs they meant stay checked);
+    TaskError if the file is not XML."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise TaskError(f"robot {robot!r}: cannot read the SRDF {path}: {exc}") from None
+    named = {
+        element.get(key, "")
+        for element in root.iter("disable_collisions")
+        for key in ("link1", "link2")
+    }
+    unknown = sorted(name for name in named if name and name not in frames)
+    if unknown:
+        warnings.warn(
+            f"robot {robot!r}: the SRDF {path.name} disables pairs of links the robot does not "
+            f"have: {', '.join(unknown)} (those entries are ignored; is it this robot's SRDF?)",
+            CollisionGeometryWarning,
+            stacklevel=3,
+        )
 
 
 def _body_name(name: str) -> str:

@@ -178,11 +178,14 @@ class ConvexHull:
     def free_directions(self, point_in_shape: Vector) -> list[Vector]:
         """Unit directions, in the shape's frame, along which a witness at ``point_in_shape``
         slides over the surface: two on a face, one along an edge, none at a vertex (the null
-        space of the normals of the faces through the point; normals closer than
-        COPLANAR_ANGLE are one plane)."""
+        space of the normals of the faces through the point). Normals closer than
+        COPLANAR_ANGLE are one plane: an edge between faces that close is taken for a face, and
+        the drift there is not exact (the witness leaves such an edge within microseconds;
+        measured on the Panda's hulls: 2 of 17 000 pair states near contact)."""
         gap = np.abs(self.face_normals @ point_in_shape + self.face_offsets)
         # a witness is on the surface: at least the nearest face holds it
         on = np.flatnonzero(gap < max(HULL_FEATURE_TOLERANCE, 1.5 * float(gap.min())))
+        on = on[np.argsort(gap[on], kind="stable")]  # the nearest face first: it holds the point
         normals = self.face_normals[on].tolist()
         n0 = (normals[0][0], normals[0][1], normals[0][2])
         edge: Vector | None = None
