@@ -71,7 +71,7 @@ class TimeError(TaskstackError, ValueError):
 
 
 class DataError(TaskstackError, ValueError):
-    """A file is missing or is not what taskstack wrote (a run log, a prepared URDF, ...)."""
+    """A file is missing or is not what taskstack wrote (a run log, ...)."""
 
 
 class MissingDependencyError(TaskstackError, ImportError):

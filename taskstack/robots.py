@@ -171,9 +171,11 @@ def from_urdf(
     fixed_joints: Sequence[str] = (),
     repair_inertia: bool = False,
     srdf: str | os.PathLike[str] | None = None,
+    summary: str | None = None,
 ) -> RobotDescription:
     """The description of the fixed-base arm in the URDF or MJCF file ``path``, with the
-    defaults of :func:`load` (``name``: the URDF's ``<robot name>``, the MJCF's file name)."""
+    defaults of :func:`load` (``name``: the URDF's ``<robot name>``, the MJCF's file name;
+    ``summary``: where it comes from)."""
     from taskstack.urdf import read_urdf
 
     file = Path(path).expanduser()
@@ -223,7 +225,8 @@ def from_urdf(
         tool_frame=tool_frame,
         home_q=home,
         package_dirs=dirs,
-        summary=f"{tree.name or file.stem} from {source}"
+        summary=summary
+        or f"{tree.name or file.stem} from {source}"
         + (f", fixed: {', '.join(fixed_joints)}" if fixed_joints else ""),
         srdf_path=Path(srdf) if srdf is not None else _srdf_beside(source),
         notes=notes,

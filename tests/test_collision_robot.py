@@ -29,7 +29,10 @@ PANDA_DATA = robots.load("panda").srdf_path.parents[1]  # example-robot-data's p
 
 def _pinocchio(description):
     model = pin.buildModelFromUrdf(str(description.urdf_path))
-    geometry = pin.buildGeomFromUrdf(model, str(description.urdf_path), pin.COLLISION)
+    dirs = [str(p) for p in description.package_dirs]
+    geometry = pin.buildGeomFromUrdf(
+        model, str(description.urdf_path), pin.COLLISION, package_dirs=dirs
+    )
     return model, geometry
 
 

@@ -259,3 +259,31 @@ def test_divergence_raises_and_reset_recovers(arm6):
             fresh.close()
     finally:
         sim.close()
+
+
+def test_full_inertia_tensors_reach_bullet_exactly(tmp_path):
+    """Links whose tensors have products of inertia (the branched robot, the Panda): Bullet loads
+    a copy with each written about its principal axes, said in ``normalisation``, and its mass
+    matrix then equals Pinocchio's to round-off (Bullet alone diagonalises a full tensor only to
+    1e-6 of its trace: 1e-10 off on the Panda)."""
+    branched = RobotDescription(
+        "branched", _branched_urdf(tmp_path / "branched.urdf"), "z_tip", [0, 0, 0]
+    )
+    for robot in (branched, registry().robots.get_obj("panda")):
+        dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+        sim = make_sim(robot)
+        try:
+            assert any("principal axes" in line for line in sim.normalisation)
+            rng = np.random.default_rng(1)
+            for _ in range(3):
+                q, dq = random_state(rng, dynamics.model)
+                terms, ref = sim.dynamics_terms(q, dq), dynamics.compute(q, dq)
+                scale = np.abs(ref.mass_matrix).max()
+                np.testing.assert_allclose(terms.mass_matrix, ref.mass_matrix, atol=1e-13 * scale)
+        finally:
+            sim.close()
+    sim = make_sim(branched)
+    try:
+        assert any("root inertial frame aligned" in line for line in sim.normalisation)
+    finally:
+        sim.close()

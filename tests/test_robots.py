@@ -6,7 +6,6 @@ import importlib.metadata
 import importlib.util
 import site
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -110,47 +109,16 @@ def test_example_robot_data_robots_load_by_name(name, tool_frame, joints):
         desc.home_q[0] = 1.0
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda"])
-def test_prepared_urdf_reads_in_every_engine(name):
-    desc = robots.load(name)
-    text = desc.urdf_path.read_text(encoding="utf-8")
-    assert "package://" not in text and ".dae" not in text.lower()
-    root = ET.parse(desc.urdf_path).getroot()
-    meshes = [Path(mesh.get("filename")) for mesh in root.iter("mesh")]
-    assert meshes
-    for mesh in meshes:
-        assert mesh.is_absolute() and mesh.is_file() and mesh.suffix.lower() == ".stl", mesh
-    for link in root.findall("link"):
-        inertial = link.find("inertial")
-        assert inertial is not None, f"link {link.get('name')} has no <inertial>"
-        assert inertial.find("mass") is not None and inertial.find("inertia") is not None
-    for joint in root.findall("joint"):
-        if joint.get("type") == "fixed":
-            continue
-        dynamics = joint.find("dynamics")
-        assert float(dynamics.get("damping")) == 0.0 and float(dynamics.get("friction")) == 0.0
-        effort = float(joint.find("limit").get("effort"))
-        assert np.isfinite(effort) and effort > 0
-    # PyBullet puts a fixed base at its inertial frame and takes gravity in it: keep it unrotated
-    children = {child.get("link") for child in root.findall("joint/child")}
-    (base,) = (link for link in root.findall("link") if link.get("name") not in children)
-    assert _floats(base.find("inertial/origin").get("rpy", "0 0 0")) == [0.0, 0.0, 0.0]
-    # no simulator settings (the MuJoCo backend forces its compiler options itself)
-    assert root.find("mujoco") is None
-    lines = text.splitlines()
-    assert lines[0] == '<?xml version="1.0" encoding="utf-8"?>' and "sha256" in lines[1]
-
-
-def test_links_without_inertial_get_zero_mass():
-    source = ET.parse(_source("ur5")).getroot()
-    bare = {link.get("name") for link in source.findall("link") if link.find("inertial") is None}
-    assert bare == {"world"}
-    prepared = ET.parse(robots.load("ur5").urdf_path).getroot()
-    for link in prepared.findall("link"):
-        if link.get("name") in bare:
-            assert float(link.find("inertial/mass").get("value")) == 0.0
-            inertia = link.find("inertial/inertia")
-            assert all(float(v) == 0.0 for v in inertia.attrib.values())
+def test_the_shipped_ur5_and_panda_are_example_robot_datas_files():
+    """Loaded by path like any arm: the UR5 is the package's file itself, the Panda a copy with
+    its fingers fixed; both with the package's SRDF; meshes resolve through package://."""
+    ur5, panda = robots.load("ur5"), robots.load("panda")
+    assert ur5.urdf_path == _source("ur5").resolve()
+    assert ur5.srdf_path.name == "ur5.srdf" and panda.srdf_path.name == "panda.srdf"
+    root = ET.parse(panda.urdf_path).getroot()
+    assert root.get("name") == ET.parse(_source("panda")).getroot().get("name")
+    for mesh in root.iter("mesh"):
+        assert Path(mesh.get("filename")).is_file()  # the copy's meshes are absolute paths
 
 
 def test_panda_has_seven_joints_and_fixed_fingers():
@@ -164,6 +132,7 @@ def test_panda_has_seven_joints_and_fixed_fingers():
     masses = {
         link.get("name"): float(link.find("inertial/mass").get("value"))
         for link in root.findall("link")
+        if link.find("inertial") is not None
     }
     assert masses["panda_leftfinger"] == masses["panda_rightfinger"] == 0.015
     model = pin.buildModelFromUrdf(str(desc.urdf_path))
@@ -175,8 +144,7 @@ def test_panda_has_seven_joints_and_fixed_fingers():
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_preparation_keeps_the_rigid_body_dynamics(name):
-    """Principal-axes inertias and fixed fingers: the same A and g as the source URDF (fingers
-    locked at 0)."""
+    """Fixed fingers: the same A and g as the source URDF with its fingers locked at 0."""
     source = pin.buildModelFromUrdf(str(_source(name)))
     fingers = [source.getJointId(j) for j in erd.PANDA_FINGER_JOINTS if source.existJointName(j)]
     if fingers:
@@ -211,94 +179,6 @@ def test_home_is_inside_the_limits_and_not_singular(name):
     assert np.linalg.svd(jacobian, compute_uv=False).min() > 0.1
 
 
-def test_prepared_urdf_is_cached_and_regenerated_on_change(tmp_path, monkeypatch):
-    cache = tmp_path / "cache"
-    first = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    mtime = first.stat().st_mtime_ns
-    assert first.parent == cache.resolve() and first.name.startswith("ur5-")
-    assert erd.prepare_urdf(_source("ur5"), "ur5", cache=cache) == first
-    assert first.stat().st_mtime_ns == mtime  # reused, not rewritten
-    assert sorted(p.name for p in cache.iterdir()) == [first.name]  # no temporary left behind
-
-    copy = tmp_path / "src" / "ur5_robot.urdf"
-    copy.parent.mkdir()
-    copy.write_bytes(_source("ur5").read_bytes())
-    from_copy = erd.prepare_urdf(copy, "ur5", cache=cache)
-    copy.write_text(copy.read_text(encoding="utf-8") + "<!-- edited -->\n", encoding="utf-8")
-    edited = erd.prepare_urdf(copy, "ur5", cache=cache)
-    assert edited != from_copy and edited.is_file() and from_copy.is_file()
-
-    monkeypatch.setattr(erd, "CODE_VERSION", "another preparation")
-    new_code = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    assert new_code != first and first.stat().st_mtime_ns == mtime
-    assert new_code.read_text(encoding="utf-8") == first.read_text(encoding="utf-8")
-
-
-def test_cache_location_follows_xdg_cache_home(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    assert erd.cache_dir() == tmp_path / "taskstack" / "robots"
-    assert erd.panda().urdf_path.parent == (tmp_path / "taskstack" / "robots").resolve()
-    monkeypatch.setenv("XDG_CACHE_HOME", "relative/dir")  # ignored, as the XDG spec says
-    assert erd.cache_dir() == Path.home() / ".cache" / "taskstack" / "robots"
-
-
-def test_preparation_rules_on_a_small_urdf(tmp_path):
-    (tmp_path / "meshes").mkdir()
-    (tmp_path / "meshes" / "part.stl").write_bytes(b"solid part\nendsolid part\n")
-    (tmp_path / "meshes" / "part.dae").write_text("<COLLADA/>")
-    source = tmp_path / "toy.urdf"
-    source.write_text(
-        """<robot name="toy">
-  <link name="base"/>
-  <link name="arm">
-    <visual><geometry><mesh filename="meshes/part.dae"/></geometry></visual>
-    <collision><origin xyz="0 0 0.1"/><geometry><mesh filename="meshes/part.stl"/></geometry>
-    </collision>
-    <inertial><origin xyz="0 0 0.2" rpy="0.1 0 0"/><mass value="2"/>
-      <inertia ixx="0.3" ixy="0.01" ixz="0.02" iyy="0.2" iyz="0.03" izz="0.1"/></inertial>
-  </link>
-  <link name="tip"><visual><geometry><mesh filename="meshes/part.dae"/></geometry></visual></link>
-  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
-    <limit lower="-1" upper="1" velocity="1"/><dynamics damping="0.5" friction="0.2"/></joint>
-  <joint name="f" type="prismatic"><parent link="arm"/><child link="tip"/><axis xyz="1 0 0"/>
-    <limit lower="0" upper="0.1" effort="10" velocity="1"/></joint>
-</robot>
-""",
-        encoding="utf-8",
-    )
-    with pytest.raises(TaskError, match="joint 'j' has no finite effort limit"):
-        erd.prepare_urdf(source, "toy", cache=tmp_path / "cache")
-    with pytest.raises(TaskError, match=r"joints to fix \['nope'\].*valid joints: \['f', 'j'\]"):
-        erd.prepare_urdf(source, "toy", fixed_joints=["nope"], cache=tmp_path / "cache")
-    path = erd.prepare_urdf(
-        source, "toy", fixed_joints=["f"], effort_limits={"j": 40.0}, cache=tmp_path / "cache"
-    )
-    root = ET.parse(path).getroot()
-    links = {link.get("name"): link for link in root.findall("link")}
-    stl = str((tmp_path / "meshes" / "part.stl").resolve())
-    assert links["arm"].find("visual/geometry/mesh").get("filename") == stl
-    assert links["arm"].find("visual/origin").get("xyz") == "0 0 0.1"  # the collision's origin
-    assert links["tip"].find("visual") is None  # DAE without an STL collision: dropped
-    assert float(links["base"].find("inertial/mass").get("value")) == 0.0
-    joints = {joint.get("name"): joint for joint in root.findall("joint")}
-    assert joints["f"].get("type") == "fixed" and joints["f"].find("limit") is None
-    assert joints["j"].find("limit").get("effort") == "40.0"
-    assert joints["j"].find("dynamics").attrib == {"damping": "0", "friction": "0"}
-    # the inertia, now about principal axes, is the same tensor in the link frame
-    inertia = links["arm"].find("inertial/inertia").attrib
-    assert inertia["ixy"] == inertia["ixz"] == inertia["iyz"] == "0"
-    rotation = pin.rpy.rpyToMatrix(0.1, 0.0, 0.0)
-    tensor = np.array([[0.3, 0.01, 0.02], [0.01, 0.2, 0.03], [0.02, 0.03, 0.1]])
-    arm = pin.buildModelFromUrdf(str(path)).inertias[1]
-    assert arm.mass == 2.0
-    np.testing.assert_allclose(arm.lever, [0, 0, 0.2], atol=1e-15)
-    np.testing.assert_allclose(arm.inertia, rotation @ tensor @ rotation.T, atol=1e-15)
-
-    (tmp_path / "meshes" / "part.stl").unlink()
-    with pytest.raises(TaskError, match=r"mesh 'meshes/part\.stl' .* not found"):
-        erd.prepare_urdf(source, "toy2", effort_limits={"j": 40.0}, cache=tmp_path / "cache")
-
-
 def _without_example_robot_data(monkeypatch, tmp_path):
     def absent(name):
         raise importlib.metadata.PackageNotFoundError(name)
@@ -320,7 +200,7 @@ def test_missing_example_robot_data_names_the_pip_package(tmp_path, monkeypatch)
         build_registry([robots_plugin], entry_points=False)
     message = str(info.value)
     assert message.startswith(
-        "the shipped robots from example-robot-data cannot be prepared. 'ur5' and 'panda': "
+        "the shipped robots from example-robot-data cannot be loaded. 'ur5' and 'panda': "
     )
     assert "pip install example-robot-data" in message
     assert isinstance(info.value.__cause__, MissingDependencyError)
@@ -330,81 +210,6 @@ def test_missing_example_robot_data_names_the_pip_package(tmp_path, monkeypatch)
     )
     with pytest.raises(RegistryError, match=r"'ur5' and 'panda': .*pip install example-robot-data"):
         robots.load("ur5")
-
-
-def _unwritable(tmp_path: Path) -> Path:
-    """A directory path that cannot be created, even by root: its parent is a regular file."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    blocker = tmp_path / "not-a-directory"
-    blocker.write_text("")
-    return blocker / "cache"
-
-
-def test_unwritable_cache_falls_back_to_a_temporary_directory(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CACHE_HOME", str(_unwritable(tmp_path)))
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where mkdtemp puts it
-    monkeypatch.setattr(erd, "_temporary_dirs", [])  # this test's process-wide fallback
-    with pytest.warns(RuntimeWarning, match=r"cache directory .*cannot be written.*XDG_CACHE_HOME"):
-        reg = build_registry([robots_plugin], entry_points=False)
-    assert sorted(reg.robots) == ["arm6", "panda", "ur5"]
-    (fallback,) = erd._temporary_dirs
-    assert fallback.parent == tmp_path.resolve() and fallback.name.startswith("taskstack-robots-")
-    ur5 = reg.robots.get_obj("ur5")
-    assert ur5.urdf_path.parent == fallback.resolve()
-    assert registry().dynamics.get_obj("pinocchio")(ur5).model.nv == 6  # a usable description
-    mtime = ur5.urdf_path.stat().st_mtime_ns
-    again = build_registry([robots_plugin], entry_points=False).robots.get_obj("ur5")
-    assert again.urdf_path == ur5.urdf_path and ur5.urdf_path.stat().st_mtime_ns == mtime
-    # an explicitly given cache directory must be writable
-    with pytest.raises(TaskError, match=r"cannot write the prepared URDF into .*pass a writable"):
-        erd.prepare_urdf(_source("ur5"), "ur5", cache=_unwritable(tmp_path / "explicit"))
-
-
-def test_no_writable_directory_at_all_is_reported_by_load(tmp_path, monkeypatch):
-    """A failure other than an unwritable cache still reaches the user, with its cause."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(_unwritable(tmp_path)))
-    monkeypatch.setattr(tempfile, "tempdir", str(_unwritable(tmp_path / "tmp")))
-    monkeypatch.setattr(erd, "_temporary_dirs", [])
-    monkeypatch.setattr(
-        plugins, "registry", lambda: build_registry([robots_plugin], entry_points=False)
-    )
-    with pytest.raises(
-        RegistryError,
-        match=r"cannot be prepared\. robot 'ur5': cannot write the prepared URDF, neither into the "
-        r"cache directory .* nor into a temporary directory .*set XDG_CACHE_HOME.*; robot 'panda'",
-    ) as info:
-        robots.load("ur5")
-    assert isinstance(info.value.__cause__, TaskError)
-
-
-@pytest.mark.parametrize(
-    "corrupt",
-    [
-        lambda data: data[: len(data) // 2],  # truncated
-        lambda data: data.replace(b'<mass value="', b'<mass value="1', 1),  # edited
-        lambda data: data.split(b"\n", 2)[2],  # without its digest line (and declaration)
-        lambda data: b"",  # empty
-    ],
-    ids=["truncated", "edited", "no-digest", "empty"],
-)
-def test_corrupted_cached_file_is_regenerated(tmp_path, corrupt):
-    cache = tmp_path / "cache"
-    first = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    good = first.read_bytes()
-    first.write_bytes(corrupt(good))
-    assert first.read_bytes() != good
-    again = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    assert again == first and again.read_bytes() == good
-    assert sorted(p.name for p in cache.iterdir()) == [first.name]  # no temporary left behind
-
-
-def test_older_versions_are_kept(tmp_path, monkeypatch):
-    """Files of other versions may be in use by another installation: never deleted."""
-    cache = tmp_path / "cache"
-    old = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    monkeypatch.setattr(erd, "CODE_VERSION", "another preparation")
-    new = erd.prepare_urdf(_source("ur5"), "ur5", cache=cache)
-    assert new != old and old.is_file() and new.is_file()
 
 
 # -- robots the project does not ship, by path -----------------------------------------------------

@@ -97,7 +97,7 @@ class PybulletSimulator:
     ) -> None:
         self._dt = as_positive("dt", dt)
         tree = read_urdf(robot.urdf_path, f"robot {robot.name!r}")
-        robot, unit_axes = _with_unit_axes(robot, tree)
+        robot, bullet_changes = _bullet_copy(robot, tree)
         pybullet, bullet_client = _import_pybullet()
         self._pb = pybullet
         self._name = robot.name
@@ -112,7 +112,7 @@ class PybulletSimulator:
             self._client.disconnect()
             raise
         self._closed = False
-        self.normalisation = (*unit_axes, *self.normalisation)
+        self.normalisation = (*bullet_changes, *self.normalisation)
         self.reset(np.array(robot.home_q, dtype=float))
 
     def _load(self, robot: RobotDescription, tree: UrdfTree) -> int:
@@ -316,27 +316,105 @@ class PybulletSimulator:
             )
 
 
-def _with_unit_axes(robot: RobotDescription, tree: UrdfTree) -> tuple[RobotDescription, list[str]]:
-    """``robot`` with every movable joint's axis of unit length (a URDF copy) and one line per
-    axis changed: Bullet steps a joint about a non-unit axis as if its speed were scaled (its
-    inverse dynamics normalises it; Pinocchio and MuJoCo do too)."""
+def _bullet_copy(robot: RobotDescription, tree: UrdfTree) -> tuple[RobotDescription, list[str]]:
+    """``robot`` as Bullet must load it to hold the URDF's dynamics (a URDF copy when anything
+    changes), and one line per change:
+
+    * every movable joint's axis of unit length: Bullet steps a joint about a non-unit axis as if
+      its speed were scaled (its inverse dynamics normalises it; Pinocchio and MuJoCo do too);
+    * every inertia tensor with products of inertia written about its principal axes (the
+      inertial frame turned to them, the same body): Bullet keeps only a tensor's diagonal
+      (1e-10 off in the Panda's mass matrix otherwise);
+    * the root link's inertial frame aligned with the link (its tensor turned into link axes):
+      Bullet places a fixed base at its inertial frame and computes gravity torques as if that
+      frame were the link's (5 N·m off on the Panda otherwise); a fixed base's inertia does not
+      enter the dynamics.
+    """
     import dataclasses
     import xml.etree.ElementTree as ET
 
     from taskstack.urdf import read_urdf_text, write_variant
 
-    long = [j for j in tree.movable if abs(math.hypot(*j.axis) - 1.0) > 1e-12]
-    if not long:
-        return robot, []
     root = ET.fromstring(read_urdf_text(robot.urdf_path))
     changes = []
+    long = {j.name: j for j in tree.movable if abs(math.hypot(*j.axis) - 1.0) > 1e-12}
     for element in root.findall("joint"):
-        joint = next((j for j in long if j.name == element.get("name")), None)
+        joint = long.get(element.get("name", ""))
         axis = None if joint is None else element.find("axis")
-        if axis is None:
+        if joint is None or axis is None:
             continue
         length = math.hypot(*joint.axis)
         axis.set("xyz", " ".join(repr(c / length) for c in joint.axis))
         changes.append(f"joint {joint.name!r}: axis of length {length:.6g} made unit (Bullet)")
+    children = {child.get("link") for child in root.findall("joint/child")}
+    for link in root.findall("link"):
+        change = _bullet_inertial(link, is_root=link.get("name") not in children)
+        if change:
+            changes.append(f"link {link.get('name')!r}: {change}")
+    if not changes:
+        return robot, []
     path = write_variant(robot.name, robot.urdf_path, root, robot.package_dirs)
     return dataclasses.replace(robot, urdf_path=path), changes
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+_INERTIA_INDEX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _bullet_inertial(link: Any, is_root: bool) -> str:
+    """Rewrite ``link``'s ``<inertial>`` as :func:`_bullet_copy` says (in place); what changed,
+    or "" if nothing did."""
+    import pinocchio as pin
+
+    inertial = link.find("inertial")
+    inertia = None if inertial is None else inertial.find("inertia")
+    if inertia is None:
+        return ""  # no inertial: the massless rule of PybulletSimulator._load
+    origin = inertial.find("origin")
+    rpy = [float(v) for v in ("0 0 0" if origin is None else origin.get("rpy", "0 0 0")).split()]
+    rotation = np.array(pin.rpy.rpyToMatrix(*rpy))
+    values = {key: float(inertia.get(key, "0")) for key in _INERTIA_KEYS}
+    tensor = np.zeros((3, 3))
+    for key, (i, j) in zip(_INERTIA_KEYS, _INERTIA_INDEX, strict=True):
+        tensor[i, j] = tensor[j, i] = values[key]
+    if origin is None:
+        origin = inertial.makeelement("origin", {"xyz": "0 0 0"})
+        inertial.insert(0, origin)
+    if is_root:
+        if np.array_equal(rotation, np.eye(3)):
+            return ""
+        in_link = rotation @ tensor @ rotation.T
+        origin.set("rpy", "0 0 0")
+        for key, (i, j) in zip(_INERTIA_KEYS, _INERTIA_INDEX, strict=True):
+            inertia.set(key, repr(float(0.5 * (in_link[i, j] + in_link[j, i]))))
+        return "root inertial frame aligned with the link (Bullet)"
+    if values["ixy"] == values["ixz"] == values["iyz"] == 0.0:
+        return ""
+    principal, axes = np.linalg.eigh(tensor)  # tensor = axes diag(principal) axesᵀ
+    principal, frame = _principal_frame(principal, rotation @ axes)
+    origin.set("rpy", " ".join(repr(float(a)) for a in pin.rpy.matrixToRpy(frame)))
+    for key, value in zip(("ixx", "iyy", "izz"), principal, strict=True):
+        inertia.set(key, repr(float(value)))
+    for key in ("ixy", "ixz", "iyz"):
+        inertia.set(key, "0")
+    return "inertia written about its principal axes (Bullet keeps only the diagonal)"
+
+
+def _principal_frame(principal: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of the 24 right-handed orderings of the principal axes (columns of ``axes``, in the link
+    frame), the one closest to the link frame among those far from the roll-pitch-yaw singularity
+    (|pitch| < 64°, so that rpy represents it to machine precision); principal moments to match."""
+    import itertools
+
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for order in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            frame = axes[:, order] * np.array(signs)
+            if np.linalg.det(frame) < 0 or abs(frame[2, 0]) > 0.9:
+                continue
+            score = float(np.trace(frame))
+            if best is None or score > best[0]:
+                best = (score, principal[list(order)], frame)
+    if best is None:  # cannot happen: some ordering puts a component ≤ 1/√3 at frame[2, 0]
+        raise TaskError("no principal frame away from the roll-pitch-yaw singularity")
+    return best[1], best[2]

@@ -13,11 +13,9 @@ def taskstack_register_robots(registry: Registry) -> None:
     """Add ``arm6``, ``ur5`` and ``panda``.
 
     ``ur5`` and ``panda`` come from the example-robot-data package, a required dependency of
-    taskstack; their URDFs are prepared once and cached (see
-    :mod:`taskstack_robots.example_robot_data`; an unwritable cache directory is not a failure,
-    a temporary directory takes its place). If they still cannot be prepared (example-robot-data is
-    missing or broken, no directory can be written), registering raises RegistryError naming the
-    cause, so that ``taskstack.robots.load("ur5")`` (and every other use of the registry) reports
+    taskstack, loaded by path (see :mod:`taskstack_robots.example_robot_data`). If they cannot
+    be loaded (example-robot-data is missing or broken), registering raises RegistryError naming
+    the cause, so that ``taskstack.robots.load("ur5")`` (and every other use of the registry) reports
     what is wrong and how to fix it, instead of failing later with an "unknown robot" error that
     hides the cause: a required dependency that is broken is an installation fault, reported as
     soon as taskstack is used, as a failed import of one would be.
@@ -58,5 +56,5 @@ def taskstack_register_robots(registry: Registry) -> None:
             else:
                 causes.append(f"{' and '.join(repr(n) for n in names)}: {cause}")
         raise RegistryError(
-            f"the shipped robots from example-robot-data cannot be prepared. {'; '.join(causes)}"
+            f"the shipped robots from example-robot-data cannot be loaded. {'; '.join(causes)}"
         ) from first
