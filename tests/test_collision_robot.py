@@ -202,19 +202,25 @@ def test_robot_geometry_records():
 
 
 def test_meshes_as_enclosing_capsules():
-    """meshes="capsule": each mesh's hull inside its capsule (every vertex within the radius of
-    the segment, one at least on it), placed in the link frame; noted with the volume ratio."""
+    """flat="capsule": each mesh's hull and each box inside its capsule (every vertex within the
+    radius of the segment, one at least on it), placed in the link frame; noted with the volume
+    ratio. A box's capsule runs along its longest side."""
     description = robots.load("panda")
     hulls = robot_geometry(description)
-    capsules = robot_geometry(description, meshes="capsule")
+    capsules = robot_geometry(description, flat="capsule")
     assert [b.name for b in hulls.bodies] == [b.name for b in capsules.bodies]
     checked = 0
     for hull, capsule in zip(hulls.bodies, capsules.bodies, strict=True):
-        if not isinstance(hull.shape, ConvexHull):
-            assert capsule.shape == hull.shape
-            continue
         assert isinstance(capsule.shape, Capsule)
-        in_link = hull.position_in_frame + hull.shape.vertices @ hull.rotation_in_frame.T
+        if isinstance(hull.shape, Box):
+            half = 0.5 * np.array(hull.shape.size)
+            corners = half * np.array(
+                [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+            )
+            assert capsule.shape.length == pytest.approx(max(hull.shape.size))
+        else:
+            corners = hull.shape.vertices
+        in_link = hull.position_in_frame + corners @ hull.rotation_in_frame.T
         local = (in_link - capsule.position_in_frame) @ capsule.rotation_in_frame
         half = 0.5 * capsule.shape.length
         axial = np.clip(local[:, 2], -half, half)
@@ -222,10 +228,10 @@ def test_meshes_as_enclosing_capsules():
         assert radial.max() <= capsule.shape.radius + 1e-12
         assert radial.max() >= capsule.shape.radius - 1e-9  # tight: a vertex on the surface
         checked += 1
-    assert checked == 9
-    assert sum("enclosed by a capsule" in n for n in capsules.notes) == 9
-    with pytest.raises(TaskError, match="meshes must be 'hull' or 'capsule'"):
-        robot_geometry(description, meshes="box")
+    assert checked == 17  # 9 hulls, 8 finger boxes
+    assert sum("enclosed by a capsule" in n for n in capsules.notes) == 17
+    with pytest.raises(TaskError, match="flat must be 'exact' or 'capsule'"):
+        robot_geometry(description, flat="box")
 
 
 def test_bad_input_is_named(tmp_path):

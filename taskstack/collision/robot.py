@@ -134,7 +134,7 @@ def robot_geometry(
     links: Sequence[str] | None = None,
     srdf: str | os.PathLike[str] | bool | None = True,
     self_collision: bool = True,
-    meshes: Literal["hull", "capsule"] = "hull",
+    flat: Literal["exact", "capsule"] = "exact",
 ) -> RobotGeometry:
     """The collision bodies of ``robot``'s ``<collision>`` elements and its self pairs (module
     docstring).
@@ -145,13 +145,14 @@ def robot_geometry(
         srdf: True (default): the robot's ``srdf_path`` if it has one; a path: that SRDF; False or
             None: no SRDF (every non-adjacent pair).
         self_collision: False: no self pairs at all.
-        meshes: ``"hull"``: a mesh becomes its convex hull (tight; flat faces, so J_d jumps where
-            a face turns parallel to the other body: docs/collision.md); ``"capsule"``: the
-            capsule that encloses that hull along its principal axis (strictly convex: J_d
-            continuous; larger, noted with its volume ratio).
+        flat: what the bodies with flat faces (meshes' hulls, boxes) are. ``"exact"``: as they
+            are (tight; J_d jumps where a face or an edge trades places with another as the
+            closest feature: docs/collision.md). ``"capsule"``: each becomes the capsule that
+            encloses it along its principal axis (strictly convex, J_d continuous but where two
+            capsules turn parallel; larger, noted with its volume ratio).
     """
-    if meshes not in ("hull", "capsule"):
-        raise TaskError(f"meshes must be 'hull' or 'capsule', got {meshes!r}")
+    if flat not in ("exact", "capsule"):
+        raise TaskError(f"flat must be 'exact' or 'capsule', got {flat!r}")
     path = str(robot.urdf_path)
     try:
         model = pin.buildModelFromUrdf(path)
@@ -183,11 +184,18 @@ def robot_geometry(
         # Pinocchio places geometry in its parent *joint*'s frame; a body sits in its link's
         placement = model.frames[obj.parentFrame].placement.actInv(obj.placement)
         position, rotation = placement.translation, placement.rotation
-        if meshes == "capsule" and isinstance(shape, ConvexHull):
-            capsule, centre, axes = enclosing_capsule(shape.vertices)
-            ratio = _capsule_volume(capsule) / float(shape.coal_geometry().computeVolume())
-            notes.append(f"{obj.name} (link {link}): mesh enclosed by a capsule ({ratio:.2f}× "
-                         "its hull's volume)")  # fmt: skip
+        if flat == "capsule" and isinstance(shape, ConvexHull | Box):
+            if isinstance(shape, Box):
+                half = 0.5 * np.array(shape.size)
+                corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                points, volume, what = corners * half, float(np.prod(shape.size)), "box"
+            else:
+                points = shape.vertices
+                volume, what = float(shape.coal_geometry().computeVolume()), "mesh's hull"
+            capsule, centre, axes = enclosing_capsule(points)
+            ratio = _capsule_volume(capsule) / volume
+            notes.append(f"{obj.name} (link {link}): {what} enclosed by a capsule ({ratio:.2f}× "
+                         "its volume)")  # fmt: skip
             shape, position, rotation = capsule, position + rotation @ centre, rotation @ axes
         bodies[index] = RobotBody(name, link, shape, position, rotation)
 

@@ -104,8 +104,9 @@ def collision_stack(
     ``path_start`` s over ``path_duration`` s. The robot bodies are the tool sphere and, with
     ``robot_bodies``, the robot's own collision geometry (:func:`robot_geometry`; no self pairs:
     this scenario is about the obstacle): ``"primitives"`` its spheres, capsules, cylinders and
-    boxes (the meshes' hulls left out, named in a CollisionGeometryWarning), ``"all"`` every
-    element, meshes as convex hulls, None the tool sphere alone."""
+    boxes, the boxes as enclosing capsules (the meshes left out, named in a
+    CollisionGeometryWarning), ``"all"`` every element as it is, meshes as convex hulls, None the
+    tool sphere alone."""
     start = context.frame()
     p0, rotation0 = np.array(start.position_in_world), np.array(start.rotation_in_world)
     angle = _arc_angle(context)
@@ -119,10 +120,13 @@ def collision_stack(
     if avoid:
         bodies = [RobotBody("tool", tool, Sphere(TOOL_RADIUS))]
         if robot_bodies is not None:
-            own = robot_geometry(context.robot, self_collision=False).bodies
+            # boxes as enclosing capsules: strictly convex, so J_d stays continuous (spec §7)
+            flat = "capsule" if robot_bodies == "primitives" else "exact"
+            own = robot_geometry(context.robot, self_collision=False, flat=flat).bodies
             if robot_bodies == "primitives":
-                hulls = [b.name for b in own if isinstance(b.shape, ConvexHull)]
-                own = tuple(b for b in own if not isinstance(b.shape, ConvexHull))
+                meshes = robot_geometry(context.robot, self_collision=False).bodies
+                hulls = [b.name for b in meshes if isinstance(b.shape, ConvexHull)]
+                own = tuple(b for b in own if b.name not in hulls)
                 if hulls:
                     warnings.warn(
                         f"collision scenario: the mesh hulls of {', '.join(hulls)} are left out "

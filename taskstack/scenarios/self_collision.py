@@ -54,7 +54,7 @@ def reach_in_stack(
     guard_velocity: bool = False,
     kp: float = DEFAULT_KP,
     kv: float = DEFAULT_KV,
-    meshes: Literal["hull", "capsule"] = "hull",
+    flat: Literal["exact", "capsule"] = "exact",
 ) -> Stack:
     """Collision avoidance (if ``avoid``: self pairs and the table; gains ``kp``, ``kv`` of every
     pair; with JointVelocityLimits beside it if ``guard_velocity``) > tool pose reaching in and
@@ -69,7 +69,7 @@ def reach_in_stack(
         Level([JointPosture(context.q0)], name="posture"),
     ]
     if avoid:
-        geometry = robot_geometry(context.robot, meshes=meshes)
+        geometry = robot_geometry(context.robot, flat=flat)
         base = [b.name for b in geometry.bodies if geometry.moved_by.get(b.frame) == "universe"]
         avoidance = CollisionAvoidance(
             geometry,
