@@ -42,22 +42,26 @@ pseudo-inverse is used.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import coal
 import numpy as np
 
+from taskstack.collision._kernel import BOX, CAPSULE, HULL, SPHERE, pair_derivatives
 from taskstack.collision.shapes import (
+    COPLANAR_ANGLE,
     FEATURE_TOLERANCE,
+    HULL_FEATURE_TOLERANCE,
+    Box,
     Capsule,
-    ConvexHull,
     Shape,
     Sphere,
     Vector,
 )
 from taskstack.dynamics import FrameState, read_only
 
-__all__ = ["PairDistance", "Placed", "pair_distance"]
+__all__ = ["PairDistance", "Placed", "ShapeTable", "pair_distances"]
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compared by identity
@@ -100,115 +104,116 @@ class Placed:
         self.shape, self.origin, self.rotation, self.frame = shape, origin, rotation, frame
 
 
-def pair_distance(
-    name: str,
-    first: Placed,
-    second: Placed,
-    distance: float,
-    result: coal.DistanceResult,
-    nv: int,
-) -> PairDistance:
-    """J_d (1, nv) and the drift of a pair coal measured: ``distance`` and ``result`` (its
-    witnesses and normal) are coal's answer for ``first`` and ``second`` (module docstring).
-    The 3-vector algebra runs on Python floats: numpy's per-call cost dominates at this size."""
-    p1, p2 = result.getNearestPoint1(), result.getNearestPoint2()
-    normal = _normal(result.normal.tolist(), p1, p2, first, second)
-    r1, r2 = first.shape.core_radius, second.shape.core_radius
-    rho = distance + r1 + r2  # core distance, = nᵀ(a2 − a1)
+class ShapeTable:
+    """What the compiled loop needs of each shape of a collision model, gathered once: its kind
+    and sizes, and every hull's faces stacked."""
 
-    jacobian = np.zeros(nv)
-    velocity = (0.0, 0.0, 0.0)  # ṙ = v(a2) − v(a1)
-    acceleration = (0.0, 0.0, 0.0)  # r̈ = γ(a2) − γ(a1)
-    columns: list[Vector] = []  # g_j
-    rates: list[Vector] = []  # ġ_j
-    for placed, point, radius, sign in ((first, p1, -r1, -1.0), (second, p2, r2, 1.0)):
-        core = _add(tuple(point.tolist()), _scale(radius, normal))  # a1 = p1 − r1 n, a2 = p2 + r2 n
-        omega = None
-        frame = placed.frame
-        if frame is not None:
-            offset = _sub(core, tuple(frame.position_in_world.tolist()))
-            twist, gamma = frame.velocity_in_world.tolist(), frame.drift_in_world.tolist()
-            omega = (twist[3], twist[4], twist[5])
-            gamma_ang = (gamma[3], gamma[4], gamma[5])
-            # nᵀ J(a) = nᵀ J_lin + (offset × n)ᵀ J_ang
-            row = np.array((*normal, *_cross(offset, normal)))
-            jacobian += sign * (row @ frame.jacobian_in_world)
-            point_velocity = _add((twist[0], twist[1], twist[2]), _cross(omega, offset))
-            point_drift = _add(
-                _add((gamma[0], gamma[1], gamma[2]), _cross(gamma_ang, offset)),
-                _cross(omega, _cross(omega, offset)),
-            )
-            velocity = _add(velocity, _scale(sign, point_velocity))
-            acceleration = _add(acceleration, _scale(sign, point_drift))
-        for axis in free_axes(placed, core):
-            columns.append(axis)
-            rates.append((0.0, 0.0, 0.0) if omega is None else _cross(omega, axis))
-
-    rate = _dot(normal, velocity)
-    drift = _dot(normal, acceleration)
-    if abs(rho) > 1e-9:  # cores apart: the normal turns, the witnesses slide
-        drift += (_dot(velocity, velocity) - rate * rate) / rho
-        if columns:
-            b = [
-                _dot(g_rate, normal) + _dot(g, velocity) / rho
-                for g, g_rate in zip(columns, rates, strict=True)
-            ]
-            along = [_dot(g, normal) for g in columns]
-            M = [
-                [_dot(gi, gj) - ai * aj for gj, aj in zip(columns, along, strict=True)]
-                for gi, ai in zip(columns, along, strict=True)
-            ]
-            if len(columns) == 1:
-                correction = b[0] * b[0] / M[0][0] if M[0][0] > 1e-12 else 0.0
-            elif (
-                len(columns) == 2
-                and (det := M[0][0] * M[1][1] - M[0][1] ** 2) > 1e-9 * (M[0][0] + M[1][1]) ** 2
-            ):  # the usual pair (a face against a vertex, two edges): invert directly
-                correction = (
-                    M[1][1] * b[0] * b[0] - 2.0 * M[0][1] * b[0] * b[1] + M[0][0] * b[1] * b[1]
-                ) / det
+    def __init__(self, shapes: Sequence[Shape]) -> None:
+        self._rows: dict[int, tuple[int, tuple[float, float, float], int, int]] = {}
+        normals, offsets, start = [np.zeros((0, 3))], [np.zeros(0)], 0
+        for shape in shapes:
+            if id(shape) in self._rows:
+                continue
+            if isinstance(shape, Sphere):
+                row = (SPHERE, (0.0, 0.0, 0.0), 0, 0)
+            elif isinstance(shape, Capsule):
+                row = (CAPSULE, (shape.length, 0.0, 0.0), 0, 0)
+            elif isinstance(shape, Box):
+                row = (BOX, shape.size, 0, 0)
             else:
-                inverse = np.linalg.pinv(np.array(M), rcond=1e-9, hermitian=True)
-                correction = float(np.array(b) @ inverse @ np.array(b))
-            drift -= rho * correction
-    jacobian.setflags(write=False)
-    return PairDistance(
-        name=name,
-        distance=distance,
-        point_on_body_in_world=read_only(p1),
-        point_on_other_in_world=read_only(p2),
-        normal_in_world=read_only(np.array(normal)),
-        jacobian=jacobian[None, :],
-        rate=rate,
-        drift=drift,
-    )
+                faces = len(shape.face_offsets)
+                row = (HULL, (0.0, 0.0, 0.0), start, faces)
+                normals.append(shape.face_normals)
+                offsets.append(shape.face_offsets)
+                start += faces
+            self._rows[id(shape)] = row
+        self.face_normals = np.ascontiguousarray(np.vstack(normals))
+        self.face_offsets = np.ascontiguousarray(np.concatenate(offsets))
+        if start == 0:  # numba wants arrays it can index
+            self.face_normals, self.face_offsets = np.zeros((1, 3)), np.zeros(1)
+
+    def row(self, shape: Shape) -> tuple[int, tuple[float, float, float], int, int]:
+        """(kind, sizes, first face, faces) of ``shape``."""
+        return self._rows[id(shape)]
 
 
-def free_axes(placed: Placed, core: Vector) -> list[Vector]:
-    """World unit directions along which the core witness ``core`` slides freely: a capsule's
-    axis if it is inside the segment; a box's axes along which it is not at a face; a hull's
-    face or edge directions."""
-    shape = placed.shape
-    if isinstance(shape, Sphere):
+def pair_distances(
+    contacts: Sequence[tuple[str, Placed, Placed, float, coal.DistanceResult]],
+    nv: int,
+    table: ShapeTable,
+) -> list[PairDistance]:
+    """J_d (1, nv), ḋ and the drift of each pair coal measured (module docstring): ``contacts``
+    holds, per pair, its name, its two bodies as placed, coal's distance and coal's result (its
+    witnesses and normal); ``table`` the shapes' data. The algebra of every pair, the witnesses'
+    free directions included, runs in one compiled call (:mod:`taskstack.collision._kernel`)."""
+    if not contacts:
         return []
-    axes = placed.rotation.T.tolist()  # rows: the shape's axes in world axes
-    relative = _sub(core, tuple(placed.origin.tolist()))
-    if isinstance(shape, Capsule):
-        axis = (axes[2][0], axes[2][1], axes[2][2])
-        inside = abs(_dot(axis, relative)) < 0.5 * shape.length - FEATURE_TOLERANCE
-        return [axis] if inside else []
-    if isinstance(shape, ConvexHull):
-        # rows of R are the world axes in the shape's frame: local = Rᵀ x, world = R local
-        rows = placed.rotation.tolist()
-        local = (_dot(axes[0], relative), _dot(axes[1], relative), _dot(axes[2], relative))
-        return [
-            (_dot(rows[0], g), _dot(rows[1], g), _dot(rows[2], g))  # type: ignore[arg-type]
-            for g in shape.free_directions(local)
-        ]
+    normals, cores1, cores2, rhos, witnesses = [], [], [], [], []
+    slots_of, rows, origins_of, rotations_of = [], [], [], []
+    slots: dict[int, int] = {id(None): 0}  # slot 0: a frame at rest (obstacles)
+    frames: list[FrameState | None] = [None]
+    for _, first, second, distance, result in contacts:
+        p1, p2 = result.getNearestPoint1(), result.getNearestPoint2()
+        n = _normal(result.normal.tolist(), p1, p2, first, second)
+        r1, r2 = first.shape.core_radius, second.shape.core_radius
+        w1, w2 = p1.tolist(), p2.tolist()
+        cores1.append((w1[0] - r1 * n[0], w1[1] - r1 * n[1], w1[2] - r1 * n[2]))  # a1 = p1 − r1 n
+        cores2.append((w2[0] + r2 * n[0], w2[1] + r2 * n[1], w2[2] + r2 * n[2]))  # a2 = p2 + r2 n
+        normals.append(n)
+        rhos.append(distance + r1 + r2)  # core distance, = nᵀ(a2 − a1)
+        witnesses.append((p1, p2, n))
+        pair_slots = []
+        for placed in (first, second):
+            key = id(placed.frame)
+            if key not in slots:
+                slots[key] = len(frames)
+                frames.append(placed.frame)
+            pair_slots.append(slots[key])
+            rows.append(table.row(placed.shape))
+            origins_of.append(placed.origin)
+            rotations_of.append(placed.rotation)
+        slots_of.append(pair_slots)
+    k = len(contacts)
+    kinds, sizes, starts, counts = zip(*rows, strict=True)
+    shape = (k, 2)
+    kind = np.array(kinds, dtype=np.int64).reshape(shape)
+    shape_size = np.array(sizes, dtype=float).reshape(k, 2, 3)
+    face_start = np.array(starts, dtype=np.int64).reshape(shape)
+    face_count = np.array(counts, dtype=np.int64).reshape(shape)
+    shape_origin = np.array(origins_of).reshape(k, 2, 3)
+    shape_rotation = np.array(rotations_of).reshape(k, 2, 3, 3)
+    slot = np.array(slots_of, dtype=np.int64)
+    normal, a1, a2 = np.array(normals), np.array(cores1), np.array(cores2)
+    rho = np.array(rhos)
+    origins = np.zeros((len(frames), 3))
+    twists, drifts = np.zeros((len(frames), 6)), np.zeros((len(frames), 6))
+    jacobians = np.zeros((len(frames), 6, nv))
+    for f, frame in enumerate(frames[1:], start=1):
+        origins[f] = frame.position_in_world
+        twists[f] = frame.velocity_in_world
+        drifts[f] = frame.drift_in_world
+        jacobians[f] = frame.jacobian_in_world
+    jacobian, rate, drift = pair_derivatives(
+        normal, a1, a2, rho, slot, kind, shape_origin, shape_rotation, shape_size, face_start,
+        face_count, table.face_normals, table.face_offsets, origins, twists, drifts, jacobians,
+        FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE, COPLANAR_ANGLE,
+    )  # fmt: skip
+    jacobian.setflags(write=False)
+    rates, drift_values = rate.tolist(), drift.tolist()
     return [
-        (a[0], a[1], a[2])
-        for a, size in zip(axes, shape.size, strict=True)
-        if abs(_dot((a[0], a[1], a[2]), relative)) < 0.5 * size - FEATURE_TOLERANCE
+        PairDistance(
+            name=name,
+            distance=distance,
+            point_on_body_in_world=read_only(p1),
+            point_on_other_in_world=read_only(p2),
+            normal_in_world=read_only(np.array(n)),
+            jacobian=jacobian[i : i + 1],
+            rate=rates[i],
+            drift=drift_values[i],
+        )
+        for i, ((name, _, _, distance, _), (p1, p2, n)) in enumerate(
+            zip(contacts, witnesses, strict=True)
+        )
     ]
 
 

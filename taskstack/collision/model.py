@@ -30,8 +30,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from taskstack.collision._kernel import warm_up
 from taskstack.collision.bodies import Obstacle, RobotBody
-from taskstack.collision.distance import PairDistance, Placed, pair_distance
+from taskstack.collision.distance import PairDistance, Placed, ShapeTable, pair_distances
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError, UnknownFrameError
 
@@ -175,6 +176,8 @@ class CollisionModel:
         # body placements in their frames, stacked (bodies, 3, 3) and (bodies, 3)
         self._rotation_in_frame = np.array([b.rotation_in_frame for b in self.bodies])
         self._position_in_frame = np.array([b.position_in_frame for b in self.bodies])
+        self._shapes = ShapeTable([s.shape for s in (*self.bodies, *self.obstacles)])
+        warm_up()  # set-up, not the first tick, pays for loading (or compiling) the kernel
         self._placed_obstacles = [
             Placed(o.shape, o.position_in_world, o.rotation_in_world, None) for o in self.obstacles
         ]
@@ -214,8 +217,8 @@ class CollisionModel:
             placement.rotation, placement.translation = rotation, origin
         pin.computeDistances(self._geometry, self._data)
         placed: dict[int, Placed] = {}
-        out: list[PairDistance | FarPair] = []
-        nv = self.model.nv
+        out: list[PairDistance | FarPair | None] = []
+        near = []
         for pair, result in zip(self._pairs, self._results, strict=True):
             distance = result.min_distance
             if distance > margin:
@@ -228,5 +231,7 @@ class CollisionModel:
             second = (
                 placed[pair.second] if pair.second_is_body else self._placed_obstacles[pair.second]
             )
-            out.append(pair_distance(pair.name, placed[pair.first], second, distance, result, nv))
-        return out
+            near.append((pair.name, placed[pair.first], second, distance, result))
+            out.append(None)  # filled in below, in order
+        derived = iter(pair_distances(near, self.model.nv, self._shapes))
+        return [next(derived) if p is None else p for p in out]

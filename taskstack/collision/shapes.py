@@ -175,45 +175,6 @@ class ConvexHull:
         """The coal convex polytope (one object, shared: coal does not change it)."""
         return self._geometry
 
-    def free_directions(self, point_in_shape: Vector) -> list[Vector]:
-        """Unit directions, in the shape's frame, along which a witness at ``point_in_shape``
-        slides over the surface: two on a face, one along an edge, none at a vertex (the null
-        space of the normals of the faces through the point). Normals closer than
-        COPLANAR_ANGLE are one plane: an edge between faces that close is taken for a face, and
-        the drift there is not exact (the witness leaves such an edge within microseconds;
-        measured on the Panda's hulls: 2 of 17 000 pair states near contact)."""
-        gap = np.abs(self.face_normals @ point_in_shape + self.face_offsets)
-        # a witness is on the surface: at least the nearest face holds it
-        on = np.flatnonzero(gap < max(HULL_FEATURE_TOLERANCE, 1.5 * float(gap.min())))
-        on = on[np.argsort(gap[on], kind="stable")]  # the nearest face first: it holds the point
-        normals = self.face_normals[on].tolist()
-        n0 = (normals[0][0], normals[0][1], normals[0][2])
-        edge: Vector | None = None
-        for n in normals[1:]:
-            if edge is None:
-                c = _cross(n0, (n[0], n[1], n[2]))
-                size = math.sqrt(_dot(c, c))
-                if size > COPLANAR_ANGLE:
-                    edge = (c[0] / size, c[1] / size, c[2] / size)
-            elif abs(_dot(edge, (n[0], n[1], n[2]))) > COPLANAR_ANGLE:
-                return []  # a third plane: a vertex
-        if edge is not None:
-            return [edge]
-        # a face: two unit tangents of n0
-        helper = (1.0, 0.0, 0.0) if abs(n0[0]) < 0.9 else (0.0, 1.0, 0.0)
-        u = _cross(n0, helper)
-        size = math.sqrt(_dot(u, u))
-        u = (u[0] / size, u[1] / size, u[2] / size)
-        return [u, _cross(n0, u)]
-
-
-def _dot(a: Vector, b: Vector) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a: Vector, b: Vector) -> Vector:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
 
 Shape = Sphere | Capsule | Box | ConvexHull
 #: Every shape may be a robot body; spheres and capsules keep J_d continuous (spec §7).
