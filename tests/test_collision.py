@@ -246,13 +246,13 @@ def test_far_pairs_get_no_derivatives_and_are_absent(monkeypatch, arm6, dynamics
     import taskstack.collision.model as collision_model
 
     derived = []
-    original = collision_model.pair_distances
+    original = collision_model.CollisionModel._derivatives
 
-    def counting(contacts, nv, table):
-        derived.extend(c[0] for c in contacts)
-        return original(contacts, nv, table)
+    def counting(self, state, near, origins, axes):
+        derived.extend(self.pair_names[k] for k in near)
+        return original(self, state, near, origins, axes)
 
-    monkeypatch.setattr(collision_model, "pair_distances", counting)
+    monkeypatch.setattr(collision_model.CollisionModel, "_derivatives", counting)
     far = Obstacle("far", Sphere(0.1), np.array([5.0, 5.0, 5.0]))
     fid = dynamics.model.frame_id("tool0")
     near_centre = dynamics.compute(arm6.home_q, np.zeros(6), (fid,)).frame(fid).position_in_world

@@ -30,9 +30,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from taskstack.collision._kernel import warm_up
+from taskstack.collision._kernel import pair_derivatives, warm_up
 from taskstack.collision.bodies import Obstacle, RobotBody
-from taskstack.collision.distance import PairDistance, Placed, ShapeTable, pair_distances
+from taskstack.collision.distance import PairDistance, ShapeTable, unit_normals
+from taskstack.collision.shapes import COPLANAR_ANGLE, FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError, UnknownFrameError
 
@@ -176,11 +177,32 @@ class CollisionModel:
         # body placements in their frames, stacked (bodies, 3, 3) and (bodies, 3)
         self._rotation_in_frame = np.array([b.rotation_in_frame for b in self.bodies])
         self._position_in_frame = np.array([b.position_in_frame for b in self.bodies])
-        self._shapes = ShapeTable([s.shape for s in (*self.bodies, *self.obstacles)])
+        # per object (bodies, then obstacles), what the compiled derivatives need of it
+        table = ShapeTable([o.shape for o in (*self.bodies, *self.obstacles)])
+        rows = [table.row(o.shape) for o in (*self.bodies, *self.obstacles)]
+        self._faces = (table.face_normals, table.face_offsets)
+        self._kind = np.array([r[0] for r in rows], dtype=np.int64)
+        self._size = np.array([r[1] for r in rows], dtype=float).reshape(-1, 3)
+        self._face_start = np.array([r[2] for r in rows], dtype=np.int64)
+        self._face_count = np.array([r[3] for r in rows], dtype=np.int64)
+        self._radius = np.array([o.shape.core_radius for o in (*self.bodies, *self.obstacles)])
+        # frame slots: 0 is a frame at rest (obstacles), then the bodies' frames, each once
+        self._unique_frames = tuple(dict.fromkeys(self._frame_ids))
+        slot_of = {f: i + 1 for i, f in enumerate(self._unique_frames)}
+        self._slot = np.array(
+            [slot_of[f] for f in self._frame_ids] + [0] * len(self.obstacles), dtype=np.int64
+        )
+        self._obstacle_origins = np.array(
+            [o.position_in_world for o in self.obstacles], dtype=float
+        ).reshape(-1, 3)
+        self._obstacle_rotations = np.array(
+            [o.rotation_in_world for o in self.obstacles], dtype=float
+        ).reshape(-1, 3, 3)
+        self._pair_objects = np.array(
+            [(p.first, p.second if p.second_is_body else nb + p.second) for p in pairs],
+            dtype=np.int64,
+        ).reshape(-1, 2)
         warm_up()  # set-up, not the first tick, pays for loading (or compiling) the kernel
-        self._placed_obstacles = [
-            Placed(o.shape, o.position_in_world, o.rotation_in_world, None) for o in self.obstacles
-        ]
 
     @staticmethod
     def _resolve(model: ModelInfo, body: RobotBody) -> int:
@@ -216,22 +238,76 @@ class CollisionModel:
         ):
             placement.rotation, placement.translation = rotation, origin
         pin.computeDistances(self._geometry, self._data)
-        placed: dict[int, Placed] = {}
         out: list[PairDistance | FarPair | None] = []
-        near = []
-        for pair, result in zip(self._pairs, self._results, strict=True):
+        near: list[int] = []
+        for k, (pair, result) in enumerate(zip(self._pairs, self._results, strict=True)):
             distance = result.min_distance
             if distance > margin:
                 out.append(FarPair(pair.name, distance))
-                continue
-            for i in (pair.first, pair.second) if pair.second_is_body else (pair.first,):
-                if i not in placed:
-                    shape = self.bodies[i].shape
-                    placed[i] = Placed(shape, body_origins[i], body_rotations[i], frames[i])
-            second = (
-                placed[pair.second] if pair.second_is_body else self._placed_obstacles[pair.second]
-            )
-            near.append((pair.name, placed[pair.first], second, distance, result))
-            out.append(None)  # filled in below, in order
-        derived = iter(pair_distances(near, self.model.nv, self._shapes))
+            else:
+                near.append(k)
+                out.append(None)  # filled in below, in order
+        if not near:
+            return out  # type: ignore[return-value]
+        origins = np.concatenate([body_origins, self._obstacle_origins])
+        axes = np.concatenate([body_rotations, self._obstacle_rotations])
+        derived = iter(self._derivatives(state, near, origins, axes))
         return [next(derived) if p is None else p for p in out]
+
+    def _derivatives(
+        self, state: DynamicsState, near: list[int], origins: np.ndarray, axes: np.ndarray
+    ) -> list[PairDistance]:
+        """PairDistance of the pairs ``near`` (indices), coal having measured them: witnesses
+        and normals read here, J_d, ḋ and the drift in one compiled call (the objects' world
+        ``origins`` (objects, 3) and ``axes`` (objects, 3, 3), bodies then obstacles)."""
+        results = [self._results[k] for k in near]
+        distance = np.array([r.min_distance for r in results])
+        p1 = np.array([r.getNearestPoint1() for r in results])
+        p2 = np.array([r.getNearestPoint2() for r in results])
+        objects = self._pair_objects[near]  # (k, 2)
+        normal = unit_normals(
+            np.array([r.normal for r in results]),
+            p1,
+            p2,
+            origins[objects[:, 0]],
+            origins[objects[:, 1]],
+        )
+        r1, r2 = self._radius[objects[:, 0]], self._radius[objects[:, 1]]
+        a1 = p1 - r1[:, None] * normal  # core witnesses: a1 = p1 − r1 n, a2 = p2 + r2 n
+        a2 = p2 + r2[:, None] * normal
+        rho = distance + r1 + r2  # core distance, = nᵀ(a2 − a1)
+        frames = [state.frame(f) for f in self._unique_frames]
+        slots = len(frames) + 1
+        frame_origins, twists, drifts = (
+            np.zeros((slots, 3)),
+            np.zeros((slots, 6)),
+            np.zeros((slots, 6)),
+        )
+        jacobians = np.zeros((slots, 6, self.model.nv))
+        frame_origins[1:] = [f.position_in_world for f in frames]
+        twists[1:] = [f.velocity_in_world for f in frames]
+        drifts[1:] = [f.drift_in_world for f in frames]
+        jacobians[1:] = [f.jacobian_in_world for f in frames]
+        jacobian, rate, drift = pair_derivatives(
+            normal, a1, a2, rho, self._slot[objects], self._kind[objects], origins[objects],
+            axes[objects], self._size[objects], self._face_start[objects],
+            self._face_count[objects], self._faces[0], self._faces[1], frame_origins, twists,
+            drifts, jacobians, FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE, COPLANAR_ANGLE,
+        )  # fmt: skip
+        jacobian.setflags(write=False)
+        for array in (p1, p2, normal):
+            array.setflags(write=False)
+        rates, drift_values, distances = rate.tolist(), drift.tolist(), distance.tolist()
+        return [
+            PairDistance(
+                name=self._pairs[k].name,
+                distance=distances[i],
+                point_on_body_in_world=p1[i],
+                point_on_other_in_world=p2[i],
+                normal_in_world=normal[i],
+                jacobian=jacobian[i : i + 1],
+                rate=rates[i],
+                drift=drift_values[i],
+            )
+            for i, k in enumerate(near)
+        ]
