@@ -1,9 +1,9 @@
 """The compiled loop of the narrow phase's derivatives (numba): J_d, ḋ and the drift of every pair
 within the margin in one call (the formulas are in :mod:`taskstack.collision.distance`).
 
-Python finds each witness's free directions (a feature test on the shape); this loop does the
-3-vector algebra of every pair, which in Python floats cost about 40 µs a pair and in numpy more
-(numpy's per-call cost at this size). Compiled on first use and cached on disk (``cache=True``).
+This loop finds each witness's free directions (a feature test on its shape) and does the
+3-vector algebra of every pair, which in Python floats cost about 40 µs a pair and vectorised in
+numpy more (numpy's per-call cost at this size). Compiled on first use and cached on disk (``cache=True``).
 
 Shapes: k pairs, F frames (an obstacle's slot is a frame at rest with J = 0), n joints, up to
 MAX_FREE free directions per pair.

@@ -7,10 +7,10 @@ Measured on the Panda (17 bodies, 60 pairs): 47 µs for all pairs, against about
 for coal's Python binding and 78 µs for a numpy bounding-capsule broad phase alone, so no broad
 phase is run: on an arm's few tens of bodies it costs more than it saves.
 
-**Derivatives where they are used.** J_d and the drift (the Python part of the narrow phase,
-about 40 µs a pair) are formed only for pairs at most ``margin`` apart (the task passes
-``safety + buffer`` plus a little: beyond it h = 0 and the block is left out); a pair farther is
-a FarPair holding its distance.
+**Derivatives where they are used.** J_d and the drift are formed only for pairs at most
+``margin`` apart (the task passes ``safety + buffer``: beyond it h = 0 and the block is left
+out), all of them in one compiled call (:mod:`taskstack.collision._kernel`) from per-object
+tables gathered by index; a pair farther is a FarPair holding its distance.
 
 The GJK of each pair starts from coal's default guess, not the previous tick's (spec §7 suggests
 the cached one): the distance then depends on the state alone, so the controller stays a function
