@@ -23,6 +23,10 @@ def test_example_runs(path, capsys):
         final = float(re.search(r"final ([0-9.e+-]+) m", out).group(1))
         step = float(re.search(r"torque step between ticks: ([0-9.]+)", out).group(1))
         assert final < 1e-4 and step < 1.0
+    if path.name == "self_collision_panda.py":  # every pair held above d_s = 0.03 m
+        found = re.search(r"smallest self distance ([0-9.]+) m, to the table ([0-9.]+) m", out)
+        assert float(found.group(1)) > 0.03 and float(found.group(2)) > 0.03
+        assert "17 bodies, 44 self pairs from SRDF" in out
     if path.name == "robot_plugin.py":
         assert "\npassed\n" in out  # every simulator simulates the UR10 as the controller models it
         assert float(re.search(r"final error ([0-9.e+-]+)", out).group(1)) < 1e-6
