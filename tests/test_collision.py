@@ -471,3 +471,19 @@ def test_a_pair_no_joint_moves_is_left_out(arm6, dynamics):
     part = record.tasks["collision:plinth~table"]
     assert part.activation == 0.0 and part.x[0] < 0.0  # in penetration, and left out
     np.testing.assert_array_equal(record.tau, without.compute(arm6.home_q, np.zeros(6), 0.0).tau)
+
+
+def test_a_mesh_obstacle_from_its_file(tmp_path):
+    """ConvexHull.from_file: the hull of an STL's vertices, scaled; a missing file is named."""
+    from taskstack import robots
+
+    stl = robots.load("panda").srdf_path.parents[1] / "meshes" / "collision" / "link4.stl"
+    hull = ConvexHull.from_file(stl)
+    half = ConvexHull.from_file(stl, scale=0.5)
+    np.testing.assert_allclose(np.ptp(half.vertices, axis=0), 0.5 * np.ptp(hull.vertices, axis=0))
+    obstacle = Obstacle("part", half, np.array([0.5, 0.0, 0.3]))
+    assert obstacle.shape is half
+    with pytest.raises(TaskError, match=r"cannot read the mesh .*none\.stl"):
+        ConvexHull.from_file(tmp_path / "none.stl")
+    with pytest.raises(ValueRangeError, match="mesh scale must be positive"):
+        ConvexHull.from_file(stl, scale=0.0)

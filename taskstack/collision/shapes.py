@@ -9,7 +9,10 @@ own cores (radius 0). Every length is in m, in the shape's own frame.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import coal
 import numpy as np
@@ -165,6 +168,23 @@ class ConvexHull:
         object.__setattr__(self, "face_normals", read_only(normals))
         object.__setattr__(self, "face_offsets", read_only(offsets))
         object.__setattr__(self, "_geometry", geometry)
+
+    @classmethod
+    def from_file(
+        cls, path: str | os.PathLike[str], scale: float | Sequence[float] = 1.0
+    ) -> ConvexHull:
+        """The hull of a mesh file's vertices (STL, OBJ, DAE, ...: what coal's loader, assimp,
+        reads), scaled by ``scale`` (one factor or three), m. TaskError naming the file if it
+        cannot be read."""
+        factors = np.broadcast_to(np.array(scale, dtype=float), (3,)).copy()
+        if not np.all(np.isfinite(factors)) or np.any(factors <= 0.0):
+            raise ValueRangeError(f"mesh scale must be positive, got {scale!r}")
+        try:
+            mesh = coal.MeshLoader().load(str(Path(path).expanduser()), factors)
+        except (ValueError, RuntimeError) as exc:
+            first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            raise TaskError(f"cannot read the mesh {path}: {first}") from None
+        return cls(np.array(mesh.vertices(), dtype=float))
 
     @property
     def core_radius(self) -> float:
