@@ -25,12 +25,12 @@ import coal
 import numpy as np
 
 from taskstack import robots
-from taskstack.collision import CollisionModel, FarPair, robot_geometry
+from taskstack.collision import FarPair
 from taskstack.dynamics import DynamicsState
 from taskstack.errors import VelocityLimitWarning
 from taskstack.plugins import registry
 from taskstack.scenarios import run_scenario
-from taskstack.scenarios.self_collision import BUFFER, SAFETY, table
+from taskstack.scenarios.self_collision import BUFFER, SAFETY, self_and_table
 
 
 def _times(call: Callable[[DynamicsState], object], states: list[DynamicsState]) -> np.ndarray:
@@ -51,15 +51,9 @@ def main() -> None:
         log = run_scenario("self_collision", simulator="mujoco", plots=False).log
     description = robots.load("panda")
     dynamics = registry().dynamics.get_obj("pinocchio")(description)
-    geometry = robot_geometry(description)
-    base = [b.name for b in geometry.bodies if geometry.moved_by[b.frame] == "universe"]
-    model = CollisionModel(
-        dynamics.model,
-        geometry.bodies,
-        [table()],
-        geometry.self_pairs,
-        [(b, "table") for b in base],
-    )
+    task = self_and_table(description)
+    task.bind(dynamics.model)
+    model = task.collision_model
     pick = np.linspace(0, len(log.q) - 1, args.ticks).astype(int)
     states = [dynamics.compute(log.q[i], log.dq[i], model.frames()) for i in pick]
     margin = SAFETY + BUFFER  # the task's default

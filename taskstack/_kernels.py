@@ -20,6 +20,7 @@ __all__ = [
     "cholesky_inverses",
     "filter_silent",
     "filtered_children",
+    "jacobi_diagonalise",
     "level_branches",
     "split_nodes",
     "warm_up",
@@ -95,6 +96,19 @@ def _jacobi_eigenvalues(S: np.ndarray) -> np.ndarray:
     """Eigenvalues (ascending) of a small symmetric matrix by cyclic Jacobi rotations (accurate to
     round-off; S is overwritten)."""
     m = S.shape[0]
+    jacobi_diagonalise(S, np.eye(m))
+    values = np.empty(m)
+    for i in range(m):
+        values[i] = S[i, i]
+    return np.sort(values)
+
+
+@numba.njit(cache=True, nogil=True)
+def jacobi_diagonalise(S: np.ndarray, V: np.ndarray) -> None:
+    """Diagonalise the small symmetric matrix S in place by cyclic Jacobi rotations (its diagonal
+    then holds the eigenvalues, unsorted, to round-off), accumulating the rotations into V (pass
+    the identity: its columns become the eigenvectors)."""
+    m = S.shape[0]
     for _ in range(50):
         off = 0.0
         scale = 0.0
@@ -118,10 +132,9 @@ def _jacobi_eigenvalues(S: np.ndarray) -> np.ndarray:
                 for k in range(m):  # rows p, q
                     a, b = S[p, k], S[q, k]
                     S[p, k], S[q, k] = c * a - s * b, s * a + c * b
-    values = np.empty(m)
-    for i in range(m):
-        values[i] = S[i, i]
-    return np.sort(values)
+                for k in range(m):  # the eigenvectors
+                    a, b = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * a - s * b, s * a + c * b
 
 
 #: filter_silent counts a direction as dropped (kept) by both forms only this far below (above)

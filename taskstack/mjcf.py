@@ -26,8 +26,10 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from taskstack.errors import MissingDependencyError, TaskError
 
@@ -57,8 +59,6 @@ def export_urdf(path: Path) -> MjcfExport:
         raise MissingDependencyError(
             f"reading the MJCF robot {path} needs MuJoCo: pip install 'taskstack[mujoco]'"
         ) from None
-    import pinocchio as pin
-
     try:
         spec = mujoco.MjSpec.from_file(str(path))
         m = spec.compile()
@@ -87,15 +87,6 @@ def export_urdf(path: Path) -> MjcfExport:
     effort = _joint_effort(m, mujoco)
     mesh_files = _mesh_files(spec, path)
 
-    def se3(pos: np.ndarray, quat: np.ndarray) -> pin.SE3:
-        w, x, y, z = (float(v) for v in quat)
-        rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
-        return pin.SE3(rotation, np.array(pos, dtype=float))
-
-    def origin(parent: ET.Element, placement: pin.SE3) -> None:
-        rpy = pin.rpy.matrixToRpy(placement.rotation)
-        ET.SubElement(parent, "origin", xyz=_floats(placement.translation), rpy=_floats(rpy))
-
     robot = ET.Element("robot", name=Path(path).stem)
     ET.SubElement(robot, "link", name="world")
     # per body: its link's name and the body's frame in that link's frame
@@ -104,7 +95,7 @@ def export_urdf(path: Path) -> MjcfExport:
     for b in range(1, m.nbody):
         name = _unique(m.body(b).name or f"body{b}", links)
         parent_link, parent_in_link = in_link[int(m.body_parentid[b])]
-        body_in_parent = parent_in_link * se3(m.body_pos[b], m.body_quat[b])
+        body_in_parent = parent_in_link * _se3(m.body_pos[b], m.body_quat[b])
         link = ET.SubElement(robot, "link", name=name)
         joint = ET.SubElement(robot, "joint")
         count = int(m.body_jntnum[b])
@@ -149,9 +140,9 @@ def export_urdf(path: Path) -> MjcfExport:
             ET.SubElement(joint, "limit", **limit)
         ET.SubElement(joint, "parent", link=parent_link)
         ET.SubElement(joint, "child", link=name)
-        origin(joint, joint_placement)
+        _origin(joint, joint_placement)
         inertial = ET.SubElement(link, "inertial")
-        origin(inertial, body_in_own * se3(m.body_ipos[b], m.body_iquat[b]))
+        _origin(inertial, body_in_own * _se3(m.body_ipos[b], m.body_iquat[b]))
         ET.SubElement(inertial, "mass", value=repr(float(m.body_mass[b])))
         moments = m.body_inertia[b]
         ET.SubElement(
@@ -159,7 +150,7 @@ def export_urdf(path: Path) -> MjcfExport:
             izz=repr(float(moments[2])), ixy="0", ixz="0", iyz="0",
         )  # fmt: skip
         for g in np.flatnonzero(m.geom_bodyid == b):
-            _geom(link, m, int(g), body_in_own, se3, origin, mesh_files, notes, name, mujoco)
+            _geom(link, m, int(g), body_in_own, mesh_files, notes, name, mujoco)
         in_link[b] = (name, body_in_own)
     for s in range(m.nsite):
         link_name, body_in_own = in_link[int(m.site_bodyid[s])]
@@ -168,7 +159,7 @@ def export_urdf(path: Path) -> MjcfExport:
         joint = ET.SubElement(robot, "joint", name=_unique(f"{name}_site", joints), type="fixed")
         ET.SubElement(joint, "parent", link=link_name)
         ET.SubElement(joint, "child", link=name)
-        origin(joint, body_in_own * se3(m.site_pos[s], m.site_quat[s]))
+        _origin(joint, body_in_own * _se3(m.site_pos[s], m.site_quat[s]))
     ET.indent(robot)  # PyBullet refuses long single-line URDFs
     home = None
     for k in range(m.nkey):
@@ -177,20 +168,32 @@ def export_urdf(path: Path) -> MjcfExport:
     return MjcfExport(robot, tuple(notes), home)
 
 
+def _se3(pos: np.ndarray, quat: np.ndarray) -> pin.SE3:
+    """The placement of MuJoCo's (pos, quat w x y z)."""
+    w, x, y, z = (float(v) for v in quat)
+    return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.array(pos, dtype=float))
+
+
+def _origin(parent: ET.Element, placement: pin.SE3) -> None:
+    """A URDF ``<origin xyz rpy>`` of ``placement`` under ``parent``, every digit."""
+    rpy = pin.rpy.matrixToRpy(placement.rotation)
+    ET.SubElement(parent, "origin", xyz=_floats(placement.translation), rpy=_floats(rpy))
+
+
 def _geom(
-    link: ET.Element, m: object, g: int, body_in_own: object, se3: object, origin: object,
-    mesh_files: dict[str, Path], notes: list[str], body: str, mujoco: object,
+    link: ET.Element, m: Any, g: int, body_in_own: pin.SE3, mesh_files: dict[str, Path],
+    notes: list[str], body: str, mujoco: Any,
 ) -> None:  # fmt: skip
     """One MuJoCo geom as URDF ``<collision>`` or ``<visual>`` elements of ``link``."""
-    kind = int(m.geom_type[g])  # type: ignore[attr-defined]
-    size = m.geom_size[g]  # type: ignore[attr-defined]
-    placement = body_in_own * se3(m.geom_pos[g], m.geom_quat[g])  # type: ignore[attr-defined,operator]
-    tag = "collision" if (m.geom_contype[g] or m.geom_conaffinity[g]) else "visual"  # type: ignore[attr-defined]
-    types = mujoco.mjtGeom  # type: ignore[attr-defined]
+    kind = int(m.geom_type[g])
+    size = m.geom_size[g]
+    placement = body_in_own * _se3(m.geom_pos[g], m.geom_quat[g])
+    tag = "collision" if (m.geom_contype[g] or m.geom_conaffinity[g]) else "visual"
+    types = mujoco.mjtGeom
 
-    def add(shape: str, attributes: dict[str, str], where: object) -> None:
+    def add(shape: str, attributes: dict[str, str], where: pin.SE3) -> None:
         element = ET.SubElement(link, tag)
-        origin(element, where)  # type: ignore[operator]
+        _origin(element, where)
         ET.SubElement(ET.SubElement(element, "geometry"), shape, **attributes)
 
     radius = repr(float(size[0]))
@@ -201,17 +204,15 @@ def _geom(
     elif kind == types.mjGEOM_CYLINDER:
         add("cylinder", {"radius": radius, "length": repr(2.0 * float(size[1]))}, placement)
     elif kind == types.mjGEOM_CAPSULE:  # URDF has no capsule: a cylinder and its two end spheres
-        import pinocchio as pin
-
         add("cylinder", {"radius": radius, "length": repr(2.0 * float(size[1]))}, placement)
         for end in (1.0, -1.0):
             shift = pin.SE3(np.eye(3), np.array([0.0, 0.0, end * float(size[1])]))
-            add("sphere", {"radius": radius}, placement * shift)  # type: ignore[operator]
+            add("sphere", {"radius": radius}, placement * shift)
     elif kind == types.mjGEOM_MESH:
-        mesh = int(m.geom_dataid[g])  # type: ignore[attr-defined]
+        mesh = int(m.geom_dataid[g])
         # MuJoCo moved the mesh's vertices to its inertial frame: undo that
-        placement = placement * se3(m.mesh_pos[mesh], m.mesh_quat[mesh]).inverse()  # type: ignore[attr-defined,operator]
-        name = m.mesh(mesh).name  # type: ignore[attr-defined]
+        placement = placement * _se3(m.mesh_pos[mesh], m.mesh_quat[mesh]).inverse()
+        name = m.mesh(mesh).name
         if name not in mesh_files:
             notes.append(f"body {body!r}: mesh {name!r} has no file (left out)")
             return
@@ -219,52 +220,52 @@ def _geom(
             "mesh",
             {"filename": str(mesh_files[name]), "scale": _floats(m.mesh_scale[mesh])},
             placement,
-        )  # type: ignore[attr-defined]
+        )
     else:
         notes.append(f"body {body!r}: a geom of type {kind} (URDF has no such shape) left out")
 
 
-def _mesh_files(spec: object, path: Path) -> dict[str, Path]:
+def _mesh_files(spec: Any, path: Path) -> dict[str, Path]:
     """Mesh name → its file, resolved as MuJoCo does (against ``meshdir``, else the file's folder)."""
     folder = Path(path).resolve().parent
     meshdir = getattr(spec, "meshdir", "") or ""
     base = folder / meshdir if meshdir else folder
     files = {}
-    for mesh in spec.meshes:  # type: ignore[attr-defined]
+    for mesh in spec.meshes:
         if mesh.file:
             files[mesh.name or Path(mesh.file).stem] = (base / mesh.file).resolve()
     return files
 
 
-def _joint_effort(m: object, mujoco: object) -> np.ndarray:
+def _joint_effort(m: Any, mujoco: Any) -> np.ndarray:
     """Per joint, its torque bound (N·m or N), inf if the file gives none."""
-    njnt = m.njnt  # type: ignore[attr-defined]
+    njnt = m.njnt
     effort = np.full(njnt, np.inf)
     for j in range(njnt):
-        if m.jnt_actfrclimited[j]:  # type: ignore[attr-defined]
-            effort[j] = float(np.abs(m.jnt_actfrcrange[j]).max())  # type: ignore[attr-defined]
-    for a in range(m.nu):  # type: ignore[attr-defined]
-        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:  # type: ignore[attr-defined]
+        if m.jnt_actfrclimited[j]:
+            effort[j] = float(np.abs(m.jnt_actfrcrange[j]).max())
+    for a in range(m.nu):
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             continue
-        j = int(m.actuator_trnid[a, 0])  # type: ignore[attr-defined]
-        gear = abs(float(m.actuator_gear[a, 0]))  # type: ignore[attr-defined]
-        if m.actuator_forcelimited[a]:  # type: ignore[attr-defined]
-            bound = gear * float(np.abs(m.actuator_forcerange[a]).max())  # type: ignore[attr-defined]
+        j = int(m.actuator_trnid[a, 0])
+        gear = abs(float(m.actuator_gear[a, 0]))
+        if m.actuator_forcelimited[a]:
+            bound = gear * float(np.abs(m.actuator_forcerange[a]).max())
         elif (
-            m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED  # type: ignore[attr-defined]
-            and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE  # type: ignore[attr-defined]
-            and m.actuator_ctrllimited[a]  # type: ignore[attr-defined]
+            m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+            and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+            and m.actuator_ctrllimited[a]
         ):  # a motor
-            gain = abs(float(m.actuator_gainprm[a, 0]))  # type: ignore[attr-defined]
-            bound = gear * gain * float(np.abs(m.actuator_ctrlrange[a]).max())  # type: ignore[attr-defined]
+            gain = abs(float(m.actuator_gainprm[a, 0]))
+            bound = gear * gain * float(np.abs(m.actuator_ctrlrange[a]).max())
         else:
             continue
         effort[j] = min(effort[j], bound)
     return effort
 
 
-def _floats(values: object) -> str:
-    return " ".join(repr(float(v)) for v in values)  # type: ignore[attr-defined]
+def _floats(values: Any) -> str:
+    return " ".join(repr(float(v)) for v in values)
 
 
 def _number(value: float) -> str:

@@ -11,26 +11,24 @@ import numpy as np
 import pytest
 
 from taskstack import robots
-from taskstack.collision import CollisionModel, robot_geometry
 from taskstack.errors import VelocityLimitWarning
 from taskstack.plugins import registry
 from taskstack.scenarios import Scenario, run_scenario
-from taskstack.scenarios.self_collision import SAFETY, SELF_COLLISION, reach_in_stack, table
+from taskstack.scenarios.self_collision import (
+    SAFETY,
+    SELF_COLLISION,
+    reach_in_stack,
+    self_and_table,
+)
 
 
 def _smallest_distances(log) -> dict[str, float]:
     """The exact distance of every pair (no broad phase), smallest over every 5th tick, m."""
     description = robots.load("panda")
     dynamics = registry().dynamics.get_obj("pinocchio")(description)
-    geometry = robot_geometry(description)
-    base = [b.name for b in geometry.bodies if geometry.moved_by[b.frame] == "universe"]
-    model = CollisionModel(
-        dynamics.model,
-        geometry.bodies,
-        [table()],
-        geometry.self_pairs,
-        [(b, "table") for b in base],
-    )
+    task = self_and_table(description)
+    task.bind(dynamics.model)
+    model = task.collision_model
     smallest: dict[str, float] = {}
     for q in log.q[::5]:
         for pair in model.evaluate(dynamics.compute(q, np.zeros(7), model.frames())):

@@ -18,8 +18,9 @@ One module per concept:
 * :mod:`~taskstack.collision.bodies`: RobotBody (a shape on a robot frame), Obstacle (static);
 * :mod:`~taskstack.collision.robot`: the robot's own geometry through Pinocchio's geometry model
   (meshes as convex hulls) and its self pairs (an SRDF, else every non-adjacent pair);
-* :mod:`~taskstack.collision.model`: CollisionModel (pairs, broad phase);
-* :mod:`~taskstack.collision.distance`: the narrow phase, d, J_d and the drift (the derivation).
+* :mod:`~taskstack.collision.model`: CollisionModel (pairs, every distance in one C++ call);
+* :mod:`~taskstack.collision.distance`: d, J_d and the drift (the derivation); computed in
+  :mod:`~taskstack.collision._kernel`.
 
 Every length is in m, every ``*_in_world`` array in world axes, rotations map the shape's axes
 to the axes named after ``_in_``.

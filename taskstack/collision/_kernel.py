@@ -14,6 +14,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from taskstack._kernels import jacobi_diagonalise
+
 __all__ = ["BOX", "CAPSULE", "HULL", "MAX_FREE", "SPHERE", "pair_derivatives", "warm_up"]
 
 #: Free witness directions a pair can have (two per side: a face on each).
@@ -266,35 +268,7 @@ def _pinv_form(M: np.ndarray, b: np.ndarray) -> float:
     if m == 1:
         return b[0] * b[0] / M[0, 0] if M[0, 0] > 1e-12 else 0.0
     V = np.eye(m)
-    for _ in range(50):  # cyclic Jacobi rotations, eigenvectors accumulated in V
-        off = 0.0
-        scale = 0.0
-        for p in range(m):
-            scale += M[p, p] * M[p, p]
-            for q in range(p + 1, m):
-                off += M[p, q] * M[p, q]
-        if off <= 1e-32 * scale or scale == 0.0:
-            break
-        for p in range(m - 1):
-            for q in range(p + 1, m):
-                if M[p, q] == 0.0:
-                    continue
-                theta = (M[q, q] - M[p, p]) / (2.0 * M[p, q])
-                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                c = 1.0 / np.sqrt(t * t + 1.0)
-                s = t * c
-                for r in range(m):  # M ← Jᵀ M J
-                    mrp, mrq = M[r, p], M[r, q]
-                    M[r, p] = c * mrp - s * mrq
-                    M[r, q] = s * mrp + c * mrq
-                for r in range(m):
-                    mpr, mqr = M[p, r], M[q, r]
-                    M[p, r] = c * mpr - s * mqr
-                    M[q, r] = s * mpr + c * mqr
-                for r in range(m):
-                    vrp, vrq = V[r, p], V[r, q]
-                    V[r, p] = c * vrp - s * vrq
-                    V[r, q] = s * vrp + c * vrq
+    jacobi_diagonalise(M, V)  # M's diagonal: the eigenvalues; V's columns: the eigenvectors
     largest = 0.0
     for p in range(m):
         largest = max(largest, M[p, p])

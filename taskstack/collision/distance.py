@@ -84,36 +84,42 @@ class PairDistance:
 
 
 class ShapeTable:
-    """What the compiled loop needs of each shape of a collision model, gathered once: its kind
-    and sizes, and every hull's faces stacked."""
+    """What the compiled loop needs of a sequence of shapes, gathered once (arrays indexed like
+    ``shapes``): ``kind`` (SPHERE, CAPSULE, BOX, HULL), ``size`` (k, 3) (a capsule's segment
+    length, a box's sides), ``radius`` (the core's sweeping radius), and for hulls ``face_start``,
+    ``face_count`` into the stacked ``face_normals`` (F, 3) and ``face_offsets`` (F,)."""
 
     def __init__(self, shapes: Sequence[Shape]) -> None:
-        self._rows: dict[int, tuple[int, tuple[float, float, float], int, int]] = {}
-        normals, offsets, start = [np.zeros((0, 3))], [np.zeros(0)], 0
+        kinds, sizes, starts, counts = [], [], [], []
+        normals, offsets, stacked = [np.zeros((1, 3))], [np.zeros(1)], 1  # row 0: numba indexes
+        hulls: dict[int, int] = {}  # a shape shared by bodies: its faces once
         for shape in shapes:
-            if id(shape) in self._rows:
-                continue
+            size, start, count = (0.0, 0.0, 0.0), 0, 0
             if isinstance(shape, Sphere):
-                row = (SPHERE, (0.0, 0.0, 0.0), 0, 0)
+                kind = SPHERE
             elif isinstance(shape, Capsule):
-                row = (CAPSULE, (shape.length, 0.0, 0.0), 0, 0)
+                kind, size = CAPSULE, (shape.length, 0.0, 0.0)
             elif isinstance(shape, Box):
-                row = (BOX, shape.size, 0, 0)
+                kind, size = BOX, shape.size
             else:
-                faces = len(shape.face_offsets)
-                row = (HULL, (0.0, 0.0, 0.0), start, faces)
-                normals.append(shape.face_normals)
-                offsets.append(shape.face_offsets)
-                start += faces
-            self._rows[id(shape)] = row
+                kind, count = HULL, len(shape.face_offsets)
+                if id(shape) not in hulls:
+                    hulls[id(shape)] = stacked
+                    normals.append(shape.face_normals)
+                    offsets.append(shape.face_offsets)
+                    stacked += count
+                start = hulls[id(shape)]
+            kinds.append(kind)
+            sizes.append(size)
+            starts.append(start)
+            counts.append(count)
+        self.kind = np.array(kinds, dtype=np.int64)
+        self.size = np.array(sizes, dtype=float).reshape(-1, 3)
+        self.radius = np.array([shape.core_radius for shape in shapes], dtype=float)
+        self.face_start = np.array(starts, dtype=np.int64)
+        self.face_count = np.array(counts, dtype=np.int64)
         self.face_normals = np.ascontiguousarray(np.vstack(normals))
         self.face_offsets = np.ascontiguousarray(np.concatenate(offsets))
-        if start == 0:  # numba wants arrays it can index
-            self.face_normals, self.face_offsets = np.zeros((1, 3)), np.zeros(1)
-
-    def row(self, shape: Shape) -> tuple[int, tuple[float, float, float], int, int]:
-        """(kind, sizes, first face, faces) of ``shape``."""
-        return self._rows[id(shape)]
 
 
 def unit_normals(

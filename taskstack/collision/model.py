@@ -178,14 +178,7 @@ class CollisionModel:
         self._rotation_in_frame = np.array([b.rotation_in_frame for b in self.bodies])
         self._position_in_frame = np.array([b.position_in_frame for b in self.bodies])
         # per object (bodies, then obstacles), what the compiled derivatives need of it
-        table = ShapeTable([o.shape for o in (*self.bodies, *self.obstacles)])
-        rows = [table.row(o.shape) for o in (*self.bodies, *self.obstacles)]
-        self._faces = (table.face_normals, table.face_offsets)
-        self._kind = np.array([r[0] for r in rows], dtype=np.int64)
-        self._size = np.array([r[1] for r in rows], dtype=float).reshape(-1, 3)
-        self._face_start = np.array([r[2] for r in rows], dtype=np.int64)
-        self._face_count = np.array([r[3] for r in rows], dtype=np.int64)
-        self._radius = np.array([o.shape.core_radius for o in (*self.bodies, *self.obstacles)])
+        self._shapes = ShapeTable([o.shape for o in (*self.bodies, *self.obstacles)])
         # frame slots: 0 is a frame at rest (obstacles), then the bodies' frames, each once
         self._unique_frames = tuple(dict.fromkeys(self._frame_ids))
         slot_of = {f: i + 1 for i, f in enumerate(self._unique_frames)}
@@ -272,7 +265,8 @@ class CollisionModel:
             origins[objects[:, 0]],
             origins[objects[:, 1]],
         )
-        r1, r2 = self._radius[objects[:, 0]], self._radius[objects[:, 1]]
+        shapes = self._shapes
+        r1, r2 = shapes.radius[objects[:, 0]], shapes.radius[objects[:, 1]]
         a1 = p1 - r1[:, None] * normal  # core witnesses: a1 = p1 − r1 n, a2 = p2 + r2 n
         a2 = p2 + r2[:, None] * normal
         rho = distance + r1 + r2  # core distance, = nᵀ(a2 − a1)
@@ -289,9 +283,9 @@ class CollisionModel:
         drifts[1:] = [f.drift_in_world for f in frames]
         jacobians[1:] = [f.jacobian_in_world for f in frames]
         jacobian, rate, drift = pair_derivatives(
-            normal, a1, a2, rho, self._slot[objects], self._kind[objects], origins[objects],
-            axes[objects], self._size[objects], self._face_start[objects],
-            self._face_count[objects], self._faces[0], self._faces[1], frame_origins, twists,
+            normal, a1, a2, rho, self._slot[objects], shapes.kind[objects], origins[objects],
+            axes[objects], shapes.size[objects], shapes.face_start[objects],
+            shapes.face_count[objects], shapes.face_normals, shapes.face_offsets, frame_origins, twists,
             drifts, jacobians, FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE, COPLANAR_ANGLE,
         )  # fmt: skip
         jacobian.setflags(write=False)

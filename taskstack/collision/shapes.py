@@ -35,8 +35,6 @@ HULL_FEATURE_TOLERANCE = 1e-9
 #: free directions.
 COPLANAR_ANGLE = 1e-3
 
-Vector = tuple[float, float, float]
-
 
 @dataclass(frozen=True)
 class Sphere:

@@ -23,12 +23,13 @@ import numpy as np
 from taskstack.activation import SingularFilter
 from taskstack.collision import Box, Obstacle, robot_geometry
 from taskstack.references import MinimumJerk
+from taskstack.robots import RobotDescription
 from taskstack.scenarios import Scenario, ScenarioContext
 from taskstack.stack import Level, Stack
 from taskstack.tasks import CollisionAvoidance, JointPosture, JointVelocityLimits, Pose
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 
-__all__ = ["SELF_COLLISION", "reach_in_stack", "table"]
+__all__ = ["SELF_COLLISION", "reach_in_stack", "self_and_table", "table"]
 
 #: Safety distance and buffer of every pair, m.
 SAFETY, BUFFER = 0.03, 0.07
@@ -45,6 +46,29 @@ TABLE_SIZE = (1.6, 1.6, 0.05)
 def table() -> Obstacle:
     """A 1.6 m × 1.6 m table whose top is at the base's height (z = 0)."""
     return Obstacle("table", Box(TABLE_SIZE), np.array([0.0, 0.0, -0.5 * TABLE_SIZE[2]]))
+
+
+def self_and_table(
+    robot: RobotDescription,
+    *,
+    kp: float = DEFAULT_KP,
+    kv: float = DEFAULT_KV,
+    flat: Literal["exact", "capsule"] = "exact",
+) -> CollisionAvoidance:
+    """The scenario's collision group: ``robot``'s own geometry (``flat`` as in
+    :func:`robot_geometry`) and its self pairs, and the table (the base link's bodies, standing
+    on it, not checked against it); safety SAFETY, buffer BUFFER, gains ``kp``, ``kv``."""
+    geometry = robot_geometry(robot, flat=flat)
+    base = [b.name for b in geometry.bodies if geometry.moved_by.get(b.frame) == "universe"]
+    return CollisionAvoidance(
+        geometry,
+        [table()],
+        ignore_pairs=[(name, "table") for name in base],
+        safety=SAFETY,
+        buffer=BUFFER,
+        kp=kp,
+        kv=kv,
+    )
 
 
 def reach_in_stack(
@@ -69,17 +93,7 @@ def reach_in_stack(
         Level([JointPosture(context.q0)], name="posture"),
     ]
     if avoid:
-        geometry = robot_geometry(context.robot, flat=flat)
-        base = [b.name for b in geometry.bodies if geometry.moved_by.get(b.frame) == "universe"]
-        avoidance = CollisionAvoidance(
-            geometry,
-            [table()],
-            ignore_pairs=[(name, "table") for name in base],
-            safety=SAFETY,
-            buffer=BUFFER,
-            kp=kp,
-            kv=kv,
-        )
+        avoidance = self_and_table(context.robot, kp=kp, kv=kv, flat=flat)
         top = [avoidance, JointVelocityLimits()] if guard_velocity else [avoidance]
         singular = SingularFilter(SIGMA_HIGH, SIGMA_LOW)
         levels.insert(0, Level(top, name="collision", singular=singular))
