@@ -9,7 +9,11 @@ Prints, in µs per tick (median and p99 over the run's ticks, ``time.perf_counte
 * the task's evaluation: those distances, then J_d and the drift of the pairs within the task's
   margin (safety + buffer);
 * baselines measured in the same run: coal's Python binding called pair by pair (distances
-  only), and every pair with J_d and the drift.
+  only), every pair with J_d and the drift, and both of those with exact (unsmoothed) pairs.
+
+The scenario's pairs are smoothed (5 mm): J_d and the drift of a smoothed pair cost a few Newton
+steps on its vertices (``taskstack.collision.distance``); pairs within the margin plus the
+smoothing's bound are evaluated.
 
 Nothing is asserted: the machine is shared and noisy; the figures go in the notes and docs.
 """
@@ -54,6 +58,9 @@ def main() -> None:
     task = self_and_table(description)
     task.bind(dynamics.model)
     model = task.collision_model
+    exact_task = self_and_table(description, smoothing=0.0)
+    exact_task.bind(dynamics.model)
+    exact = exact_task.collision_model
     pick = np.linspace(0, len(log.q) - 1, args.ticks).astype(int)
     states = [dynamics.compute(log.q[i], log.dq[i], model.frames()) for i in pick]
     margin = SAFETY + BUFFER  # the task's default
@@ -91,6 +98,8 @@ def main() -> None:
         ("task: distances + J_d, drift in margin", lambda s: model.evaluate(s, margin)),
         ("baseline: coal pair by pair from Python", one_by_one),
         ("baseline: every pair with J_d and drift", lambda s: model.evaluate(s, np.inf)),
+        ("exact (no smoothing): task", lambda s: exact.evaluate(s, margin)),
+        ("exact (no smoothing): every pair, J_d, drift", lambda s: exact.evaluate(s, np.inf)),
     ]
     derived = [sum(not isinstance(p, FarPair) for p in model.evaluate(s, margin)) for s in states]
     print(f"Panda, {len(model.pair_names)} pairs, margin {margin:.2f} m, {len(states)} states")
@@ -104,7 +113,9 @@ def main() -> None:
     print(
         "ratios: distances / coal pair by pair "
         f"{medians[rows[0][0]] / medians[rows[2][0]]:.2f}; task / every pair with derivatives "
-        f"{medians[rows[1][0]] / medians[rows[3][0]]:.2f}"
+        f"{medians[rows[1][0]] / medians[rows[3][0]]:.2f}; smoothed / exact: task "
+        f"{medians[rows[1][0]] / medians[rows[4][0]]:.2f}, every pair "
+        f"{medians[rows[3][0]] / medians[rows[5][0]]:.2f}"
     )
 
 

@@ -29,8 +29,15 @@ def main() -> None:
     # a table whose top is at the base's height; the base link stands on it
     table = Obstacle("table", Box((1.6, 1.6, 0.05)), np.array([0.0, 0.0, -0.025]))
     base = [b.name for b in geometry.bodies if geometry.moved_by[b.frame] == "universe"]
+    # pairs of flat shapes are measured between bodies smoothed over 5 mm (the default is 1 mm):
+    # the torque stays continuous where hull edges trade places, at ~1 cm of distance kept extra
     avoidance = CollisionAvoidance(
-        geometry, [table], ignore_pairs=[(name, "table") for name in base], safety=0.03, buffer=0.07
+        geometry,
+        [table],
+        ignore_pairs=[(name, "table") for name in base],
+        safety=0.03,
+        buffer=0.07,
+        smoothing=5e-3,
     )
     pose = Pose(robot.tool_frame)
     stack = Stack(
@@ -49,10 +56,15 @@ def main() -> None:
     simulator = registry().simulators.get_obj("mujoco")(robot)
     log = run(controller, simulator, duration=3.0)
 
-    # the exact distances the run went through, every pair
+    # the exact distances the run went through, every pair (no smoothing)
     dynamics = registry().dynamics.get_obj("pinocchio")(robot)
     model = CollisionModel(
-        dynamics.model, geometry.bodies, [table], geometry.self_pairs, avoidance.ignore_pairs
+        dynamics.model,
+        geometry.bodies,
+        [table],
+        geometry.self_pairs,
+        avoidance.ignore_pairs,
+        smoothing=0.0,
     )
     smallest_self = smallest_table = np.inf
     for q in log.q[::10]:

@@ -115,9 +115,10 @@ def test_sphere_sphere_and_sphere_capsule_closed_forms(gap):
 
 
 # -- derivatives by finite differences ----------------------------------------------------------
-def _scene(robot: str):
+def _scene(robot: str, smoothing: float = 0.0):
     """A sphere on the last frame and a tilted capsule on a middle one, against a sphere, a capsule
-    and a box around where the tool starts, plus the self pair: every witness kind at once."""
+    and a box around where the tool starts, plus the self pair: every witness kind at once (the
+    capsule's pairs with the capsule and the box smoothed by ``smoothing``)."""
     description, dynamics = _dynamics(robot)
     model = dynamics.model
     last, middle = model.frame_names[-1], model.frame_names[len(model.frame_names) // 2]
@@ -136,7 +137,11 @@ def _scene(robot: str):
         Obstacle("rod", Capsule(0.03, 0.4), p + np.array([0.0, 0.25, 0.1]), rod_axes),
         Obstacle("box", Box((0.2, 0.3, 0.1)), p + np.array([0.1, -0.1, -0.25]), box_axes),
     ]
-    return description, dynamics, CollisionModel(model, bodies, obstacles, [("tip", "arm")])
+    return (
+        description,
+        dynamics,
+        CollisionModel(model, bodies, obstacles, [("tip", "arm")], smoothing=smoothing),
+    )
 
 
 def _fd_errors(dynamics, collision, q, dq, rng):
@@ -158,11 +163,13 @@ def _fd_errors(dynamics, collision, q, dq, rng):
     return out
 
 
+@pytest.mark.parametrize("smoothing", [0.0, 1e-3])
 @pytest.mark.parametrize("robot", ["arm6", "ur5", "panda"])
-def test_jacobian_and_drift_against_finite_differences(robot):
+def test_jacobian_and_drift_against_finite_differences(robot, smoothing):
     """Robot sphere and capsule against obstacle sphere, capsule and box, and a self pair; states
-    in penetration and apart. Measured: J and drift errors ≤ ~2e-9 (FD noise at ε = 1e-6)."""
-    description, dynamics, collision = _scene(robot)
+    in penetration and apart; exact and smoothed. Measured: J and drift errors ≤ ~2e-9 (FD noise
+    at ε = 1e-6)."""
+    description, dynamics, collision = _scene(robot, smoothing)
     rng = np.random.default_rng(7)
     worst = {name: [0.0, 0.0, 0.0] for name in collision.pair_names}
     distances = []
@@ -232,7 +239,7 @@ def test_capsule_against_a_box_in_penetration():
         box = Obstacle("box", Box((0.2, 0.2, 0.2)), centre + axes @ below, axes)
         tilt = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
         body = RobotBody("wrist", "link5", Capsule(0.03, 0.3), rotation_in_frame=tilt)
-        collision = CollisionModel(model, [body], [box])
+        collision = CollisionModel(model, [body], [box], smoothing=0.0)
         jac, drift, _, d = _fd_errors(dynamics, collision, q, dq, rng)["wrist~box"]
         assert jac < 1e-7 and drift < 1e-7, (d, jac, drift)
         distances.append(d)
@@ -248,9 +255,9 @@ def test_far_pairs_get_no_derivatives_and_are_absent(monkeypatch, arm6, dynamics
     derived = []
     original = collision_model.CollisionModel._derivatives
 
-    def counting(self, state, near, origins, axes):
+    def counting(self, state, near, origins, axes, margin):
         derived.extend(self.pair_names[k] for k in near)
-        return original(self, state, near, origins, axes)
+        return original(self, state, near, origins, axes, margin)
 
     monkeypatch.setattr(collision_model.CollisionModel, "_derivatives", counting)
     far = Obstacle("far", Sphere(0.1), np.array([5.0, 5.0, 5.0]))
@@ -411,7 +418,8 @@ def test_task_arguments_are_checked():
 def test_hull_pairs_against_finite_differences():
     """The Panda's own geometry (link meshes as convex hulls, finger boxes) against a sphere, a
     tilted box and a hull obstacle, and its SRDF self pairs, at random states near its home and
-    in penetration: J and drift against FD (hull witnesses on faces, edges and vertices)."""
+    in penetration: J and drift against FD (hull witnesses on faces, edges and vertices; exact
+    distances: smoothing 0)."""
     description, dynamics = _dynamics("panda")
     geometry = robot_geometry(description)
     model = dynamics.model
@@ -424,7 +432,9 @@ def test_hull_pairs_against_finite_differences():
         Obstacle("slab", Box((0.4, 0.3, 0.05)), tool + np.array([0.0, 0.1, -0.12]), tilt),
         Obstacle("rock", rock, tool + np.array([-0.05, -0.08, 0.0]), tilt),
     ]
-    collision = CollisionModel(model, geometry.bodies, obstacles, geometry.self_pairs)
+    collision = CollisionModel(
+        model, geometry.bodies, obstacles, geometry.self_pairs, smoothing=0.0
+    )
     rng = np.random.default_rng(5)
     worst_jac = worst_drift = 0.0
     distances = []
@@ -456,6 +466,122 @@ def _witness_faces(collision, state, pair) -> list[int]:
     gap = body.shape.face_normals @ local + body.shape.face_offsets
     normals = body.shape.face_normals[np.abs(gap) < 1e-6]
     return list(range(np.linalg.matrix_rank(normals, tol=1e-6))) if len(normals) else []
+
+
+# -- smoothed pairs -----------------------------------------------------------------------------
+def _panda_scene(smoothing: float) -> tuple:
+    """The Panda's geometry and SRDF pairs against a tilted slab and a hull near its tool."""
+    description, dynamics = _dynamics("panda")
+    geometry = robot_geometry(description)
+    fid = dynamics.model.frame_id(description.tool_frame)
+    tool = dynamics.compute(description.home_q, np.zeros(7), (fid,)).frame(fid).position_in_world
+    tilt = Rotation.from_rotvec([0.2, -0.3, 0.1]).as_matrix()
+    rock = ConvexHull(np.random.default_rng(3).normal(scale=0.05, size=(12, 3)))
+    obstacles = [
+        Obstacle("slab", Box((0.4, 0.3, 0.05)), tool + np.array([0.0, 0.1, -0.12]), tilt),
+        Obstacle("rock", rock, tool + np.array([-0.05, -0.08, 0.0]), tilt),
+    ]
+    collision = CollisionModel(
+        dynamics.model, geometry.bodies, obstacles, geometry.self_pairs, smoothing=smoothing
+    )
+    return description, dynamics, collision
+
+
+def test_smoothed_pairs_against_finite_differences_and_the_exact_distance():
+    """Smoothed hulls and boxes (ε = 1 mm): J and drift are the smoothed distance's (FD), in
+    penetration and apart; ``b − a = d n``; the smoothed distance is below the exact one by at
+    most ε (ln k₁ + ln k₂) (measured: up to 4 mm, two flat faces of many vertices)."""
+    description, dynamics, smoothed = _panda_scene(1e-3)
+    exact = _panda_scene(0.0)[2]
+    counts = {b.name: len(_core(b.shape)) for b in (*smoothed.bodies, *smoothed.obstacles)}
+    rng = np.random.default_rng(5)
+    gaps, distances = [], []
+    for _ in range(4):
+        q = description.home_q + rng.uniform(-0.4, 0.4, 7)
+        dq = rng.uniform(-1.0, 1.0, 7)
+        for name, (jac, drift, rate, d) in _fd_errors(dynamics, smoothed, q, dq, rng).items():
+            assert jac < 1e-6 and drift < 1e-5 and rate < 1e-12, (name, d, jac, drift)
+            distances.append(d)
+        state = dynamics.compute(q, dq, smoothed.frames())
+        for pair, reference in zip(smoothed.evaluate(state), exact.evaluate(state), strict=True):
+            first, second = pair.name.split("~")
+            bound = 1e-3 * (np.log(counts[first]) + np.log(counts[second]))
+            assert reference.distance - bound <= pair.distance <= reference.distance + 1e-12
+            gaps.append(reference.distance - pair.distance)
+            np.testing.assert_allclose(
+                pair.point_on_other_in_world - pair.point_on_body_in_world,
+                pair.distance * pair.normal_in_world,
+                atol=1e-12,
+            )
+    assert min(distances) < 0.0 < max(distances)
+    assert 1e-4 < max(gaps) < 1e-2
+
+
+def _core(shape):
+    from taskstack.collision.distance import core_vertices
+
+    return core_vertices(shape)
+
+
+def test_smoothing_keeps_j_d_continuous_where_the_exact_one_jumps():
+    """A capsule on arm6's last link turned through parallel over a box's face by the last joint:
+    the exact witness jumps from one end of the segment to the other, so J_d jumps (its largest
+    step between samples does not shrink with the spacing); the smoothed J_d steps shrink in
+    proportion to the spacing (Lipschitz: continuous), and ε → 0 tends to the exact distance."""
+    description, dynamics = _dynamics("arm6")
+    model = dynamics.model
+    frame = model.frame_names[-1]
+    fid = model.frame_id(frame)
+    home = dynamics.compute(description.home_q, np.zeros(6), (fid,)).frame(fid)
+    axes = home.rotation_in_world  # the capsule along the frame's x, the face normal its y
+    along_x = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # local z → x
+    body = RobotBody("rod", frame, Capsule(0.02, 0.2), rotation_in_frame=along_x)
+    face_up = axes @ np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # z → y
+    centre = home.position_in_world - (0.05 + 0.02 + 0.05) * axes[:, 1]
+    box = Obstacle("box", Box((0.6, 0.6, 0.1)), centre, face_up)
+
+    def jacobians(smoothing: float, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        collision = CollisionModel(model, [body], [box], smoothing=smoothing)
+        rows, values = [], []
+        for s in np.arange(-0.01, 0.01 + spacing / 2, spacing):
+            q = description.home_q.copy()
+            q[-1] += s
+            (pair,) = collision.evaluate(dynamics.compute(q, np.zeros(6), collision.frames()))
+            rows.append(pair.jacobian[0])
+            values.append(pair.distance)
+        return np.array(rows), np.array(values)
+
+    def largest_step(smoothing: float, spacing: float) -> float:
+        return float(np.abs(np.diff(jacobians(smoothing, spacing)[0], axis=0)).max())
+
+    exact = [largest_step(0.0, h) for h in (1e-3, 2.5e-4)]
+    smooth = [largest_step(1e-3, h) for h in (1e-3, 2.5e-4)]
+    assert exact[1] > 0.5 * exact[0] > 0.0  # a jump: as large at a quarter of the spacing
+    assert smooth[1] < 0.3 * smooth[0]  # continuous: steps shrink with the spacing
+    assert smooth[0] < 0.5 * exact[0]
+    d_exact = jacobians(0.0, 1e-3)[1]
+    for eps in (1e-4, 1e-5):  # the bound: ε (ln 2 + ln 8), a segment and a box
+        d_smooth, tolerance = jacobians(eps, 1e-3)[1], eps * np.log(16)
+        assert np.all(d_smooth <= d_exact + 1e-12) and np.all(d_exact - d_smooth <= tolerance)
+
+
+def test_smoothing_leaves_sphere_pairs_exact_and_is_checked(arm6, dynamics):
+    """A pair with a sphere is C¹ already: the same with and without smoothing. A negative or
+    non-numeric smoothing is refused, naming it."""
+    description, dynamics_p, exact = _scene("panda", 0.0)
+    smoothed = _scene("panda", 1e-3)[2]
+    state = dynamics_p.compute(description.home_q, np.ones(7) * 0.3, exact.frames())
+    for a, b in zip(exact.evaluate(state), smoothed.evaluate(state), strict=True):
+        if a.name.startswith("tip~") or a.name.endswith("~ball") or a.name == "tip~arm":
+            assert a.distance == b.distance and np.array_equal(a.jacobian, b.jacobian)
+        else:
+            assert b.distance < a.distance
+    body = RobotBody("tip", arm6.tool_frame, Sphere(0.05))
+    for bad in (-1e-3, float("nan"), "1mm"):
+        with pytest.raises(ValueRangeError, match="smoothing"):
+            CollisionModel(dynamics.model, [body], smoothing=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="smoothing"):
+        CollisionAvoidance([body], smoothing=-1.0)
 
 
 def test_a_pair_no_joint_moves_is_left_out(arm6, dynamics):

@@ -94,11 +94,14 @@ def test_shapes_of_the_shipped_robots():
 def test_hull_distances_match_pinocchio_on_the_meshes():
     """The hull distance of every SRDF self pair of the Panda is at most the distance Pinocchio's
     computeDistances gives on the raw meshes (BVH; a hull holds its mesh), and the Panda's
-    collision meshes are nearly convex: at most 0.1 mm less (measured 7 µm)."""
+    collision meshes are nearly convex: at most 0.1 mm less (measured 7 µm). Exact distances
+    (smoothing 0); the smoothed ones are checked in tests/test_collision.py."""
     description = robots.load("panda")
     geometry = robot_geometry(description)
     dynamics = registry().dynamics.get_obj("pinocchio")(description)
-    collision = CollisionModel(dynamics.model, geometry.bodies, (), geometry.self_pairs)
+    collision = CollisionModel(
+        dynamics.model, geometry.bodies, (), geometry.self_pairs, smoothing=0.0
+    )
     model, pin_geometry = _pinocchio(description)
     pin_geometry.addAllCollisionPairs()
     pin.removeCollisionPairs(model, pin_geometry, str(description.srdf_path))

@@ -23,10 +23,11 @@ from taskstack.scenarios.self_collision import (
 
 
 def _smallest_distances(log) -> dict[str, float]:
-    """The exact distance of every pair (no broad phase), smallest over every 5th tick, m."""
+    """The exact distance of every pair (no broad phase, no smoothing), smallest over every 5th
+    tick, m."""
     description = robots.load("panda")
     dynamics = registry().dynamics.get_obj("pinocchio")(description)
-    task = self_and_table(description)
+    task = self_and_table(description, smoothing=0.0)
     task.bind(dynamics.model)
     model = task.collision_model
     smallest: dict[str, float] = {}
@@ -38,10 +39,10 @@ def _smallest_distances(log) -> dict[str, float]:
 
 @pytest.mark.parametrize("simulator", ["mujoco", "pybullet"])
 def test_the_panda_holds_every_self_pair_and_the_table_apart(simulator):
-    """Measured on both: smallest distance 0.054 m (link2–link5) against d_s = 0.03 m, fingers
-    0.064 m above the table."""
+    """Measured on both: smallest exact distance 0.062 m (link2–link5) against d_s = 0.03 m,
+    fingers 0.080 m above the table; no joint over its velocity limit (0.85 of it at most)."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", VelocityLimitWarning)  # see docs/collision.md
+        warnings.simplefilter("error", VelocityLimitWarning)
         result = run_scenario("self_collision", simulator=simulator, plots=False)
     smallest = _smallest_distances(result.log)
     assert len(smallest) == 44 + 16  # SRDF pairs, and every moving body against the table
@@ -60,3 +61,18 @@ def test_without_the_group_the_links_collide():
     result = run_scenario(scenario, simulator="integrator", plots=False)
     smallest = _smallest_distances(result.log)
     assert smallest["panda_link2_0~panda_link5_0"] < -0.1
+
+
+def test_the_torque_is_continuous_on_the_hulls():
+    """Smoothed pairs (the scenario's ε = 5 mm): halving the control period halves the largest
+    torque step between ticks (continuous; measured 1.16 → 0.58 N·m; at ε = 1 mm 5.6 → 3.0).
+    Exact pairs (smoothing 0) jump where hull edges trade places: 19.6 N·m at 2 ms and 20.8 at
+    1 ms (not run here)."""
+    steps = []
+    for period in (0.002, 0.001):
+        scenario = Scenario(
+            reach_in_stack, duration=SELF_COLLISION.duration, robot="panda", control_period=period
+        )
+        tau = run_scenario(scenario, simulator="integrator", plots=False).log.tau
+        steps.append(float(np.abs(np.diff(tau, axis=0)).max()))
+    assert steps[1] < 0.65 * steps[0] and steps[0] < 2.0, steps

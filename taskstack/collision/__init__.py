@@ -28,11 +28,12 @@ to the axes named after ``_in_``.
 
 from taskstack.collision.bodies import Obstacle, RobotBody
 from taskstack.collision.distance import PairDistance
-from taskstack.collision.model import CollisionModel, FarPair
+from taskstack.collision.model import SMOOTHING, CollisionModel, FarPair
 from taskstack.collision.robot import RobotGeometry, robot_geometry
 from taskstack.collision.shapes import Box, Capsule, ConvexHull, Sphere
 
 __all__ = [
+    "SMOOTHING",
     "Box",
     "Capsule",
     "CollisionModel",

@@ -37,7 +37,33 @@ d is smooth where the witnesses are unique and do not change feature; it is only
 capsule's witness passes onto its end cap or a box's or hull's witness onto an edge, and J_d jumps
 where the witnesses jump (parallel capsules, a flat face parallel to another face or an edge, a
 core inside a box crossing the box's medial plane), where Gᵀ P G is singular and its
-pseudo-inverse is used.
+pseudo-inverse is used. Such a jump is a torque jump of the controller (measured on the Panda's
+hulls: 20 N·m from one tick to the next, the same at 1 ms as at 2 ms). A pair with a sphere does
+not have it (the distance from a point to a convex set is C¹); the others are smoothed.
+
+**Smoothed pairs** (``CollisionModel(smoothing=ε)``, ε = 1 mm by default; pairs without a
+sphere). Each core (vertices v_i: a capsule's two segment ends, a box's corners, a hull's
+vertices; radius r) is replaced by the strictly convex body whose support function is, for unit u,
+``h(u) = ε log Σ_i exp(uᵀv_i / ε) + r`` (extended positively homogeneously; world vertices).
+It contains the shape and lies within ``ε ln k`` of it (k vertices), so the smoothed distance is
+at most ``ε (ln k₁ + ln k₂)`` below the exact one, never above (measured on the Panda: up to
+4 mm, two flat faces of many vertices). With σ = softmax(uᵀv/ε), the support point is
+``s(u) = Σ σ_i v_i + (εH + r) u`` (H the entropy of σ) and the radius-of-curvature tensor
+``K(u) = Cov_σ(v)/ε + (εH + r) I`` (on the plane ⊥ u), positive definite: the witnesses are
+unique and move continuously, and so does J_d. The signed distance is
+``d = max_{|n| = 1} φ(n)``, ``φ(n) = −h₁(n) − h₂(−n)``, found by Newton's method on the unit
+sphere from coal's normal (gradient ``P (a₂ − a₁)`` with ``a₁ = s₁(n)``, ``a₂ = s₂(−n)``,
+Hessian ``−(K₁ + K₂ + d P)``); then ``a₂ − a₁ = d n``. Envelope theorem: ``ḋ = nᵀ(v(a₂) − v(a₁))``
+as above. Differentiating φ twice along the motion (each body's h turns with it) and the
+optimality of n once::
+
+    d̈ = nᵀ (γ(a₂) − γ(a₁)) − Σ_s (n × ω_s)ᵀ K_s (n × ω_s) + gᵀ (K₁ + K₂ + d P)⁻¹ g,
+    g = P (v(a₂) − v(a₁) − K₂ (n × ω₂) − K₁ (n × ω₁))
+
+(for two spheres, K = r I, it is the core formula above). ε trades the distance's bias against
+how fast J_d turns where the exact one would jump: on the Panda's self_collision run the largest
+torque step between 2 ms ticks is 19.6 N·m exact, 5.6 at ε = 1 mm, 3.2 at 3 mm, 1.3 at 10 mm,
+and it halves with the control period (continuous), where the exact jump does not.
 """
 
 from __future__ import annotations
@@ -55,7 +81,7 @@ from taskstack.collision.shapes import (
     Sphere,
 )
 
-__all__ = ["PairDistance", "ShapeTable", "unit_normals"]
+__all__ = ["PairDistance", "ShapeTable", "core_vertices", "unit_normals"]
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compared by identity
@@ -120,6 +146,26 @@ class ShapeTable:
         self.face_count = np.array(counts, dtype=np.int64)
         self.face_normals = np.ascontiguousarray(np.vstack(normals))
         self.face_offsets = np.ascontiguousarray(np.concatenate(offsets))
+        cores = [core_vertices(shape) for shape in shapes]
+        counts_v = [len(c) for c in cores]
+        self.vertex_start = np.cumsum([0, *counts_v[:-1]]).astype(np.int64)
+        self.vertex_count = np.array(counts_v, dtype=np.int64)
+        self.vertices = np.ascontiguousarray(np.vstack(cores))
+        self.log_vertex_count = np.log(self.vertex_count.astype(float))
+
+
+def core_vertices(shape: Shape) -> np.ndarray:
+    """The vertices of a shape's core in its frame (k, 3), m: a sphere's centre, a capsule's two
+    segment ends, a box's eight corners, a hull's vertices."""
+    if isinstance(shape, Sphere):
+        return np.zeros((1, 3))
+    if isinstance(shape, Capsule):
+        return np.array([[0.0, 0.0, -0.5 * shape.length], [0.0, 0.0, 0.5 * shape.length]])
+    if isinstance(shape, Box):
+        half = 0.5 * np.array(shape.size)
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        return signs * half
+    return np.array(shape.vertices, dtype=float)
 
 
 def unit_normals(

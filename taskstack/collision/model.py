@@ -30,12 +30,12 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from taskstack.collision._kernel import pair_derivatives, warm_up
+from taskstack.collision._kernel import SPHERE, pair_derivatives, smoothed_pairs, warm_up
 from taskstack.collision.bodies import Obstacle, RobotBody
 from taskstack.collision.distance import PairDistance, ShapeTable, unit_normals
 from taskstack.collision.shapes import COPLANAR_ANGLE, FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE
 from taskstack.dynamics import DynamicsState, ModelInfo
-from taskstack.errors import TaskError, UnknownFrameError
+from taskstack.errors import TaskError, UnknownFrameError, ValueRangeError
 
 __all__ = ["CollisionModel", "FarPair"]
 
@@ -45,6 +45,8 @@ __all__ = ["CollisionModel", "FarPair"]
 EPA_TOLERANCE, EPA_MAX_ITERATIONS = 1e-9, 256
 #: GJK tolerance of coal's requests (pairs without a closed form: those with a box or a hull), m.
 GJK_TOLERANCE = 1e-10
+#: Default smoothing length ε of the pairs whose witnesses can jump (no sphere in them), m.
+SMOOTHING = 1e-3
 
 
 class FarPair(NamedTuple):
@@ -80,6 +82,12 @@ class CollisionModel:
         self_pairs: (body name, body name) pairs to keep apart.
         ignore_pairs: (body name, obstacle name) pairs not to check (a base link standing on
             the table: its distance never changes).
+        smoothing: ε, m: a pair of two shapes with flat features (no sphere in it: capsules,
+            boxes, hulls) is measured between their smoothed bodies (their support functions
+            smoothed over ε, :mod:`taskstack.collision.distance`), whose witnesses move
+            continuously, so J_d and the torque do too; its distance is at most
+            ``ε (ln k₁ + ln k₂)`` below the exact one (k: the cores' vertex counts), never
+            above. 0: every pair exact (J_d jumps where the witnesses jump).
     """
 
     def __init__(
@@ -89,7 +97,12 @@ class CollisionModel:
         obstacles: Iterable[Obstacle] = (),
         self_pairs: Iterable[tuple[str, str]] = (),
         ignore_pairs: Iterable[tuple[str, str]] = (),
+        smoothing: float = SMOOTHING,
     ) -> None:
+        smoothing = float(smoothing) if isinstance(smoothing, int | float) else math.nan
+        if not (math.isfinite(smoothing) and smoothing >= 0.0):
+            raise ValueRangeError(f"smoothing must be a length ≥ 0, m, got {smoothing!r}")
+        self.smoothing = smoothing
         self.bodies = tuple(bodies)
         self.obstacles = tuple(obstacles)
         for body in self.bodies:
@@ -195,6 +208,14 @@ class CollisionModel:
             [(p.first, p.second if p.second_is_body else nb + p.second) for p in pairs],
             dtype=np.int64,
         ).reshape(-1, 2)
+        kinds = self._shapes.kind[self._pair_objects]
+        self._smoothed = (smoothing > 0.0) & np.all(kinds != SPHERE, axis=1)
+        # how far below the exact distance a smoothed one can be, m (0: exact pairs)
+        self._smoothing_bound = np.where(
+            self._smoothed,
+            smoothing * self._shapes.log_vertex_count[self._pair_objects].sum(axis=1),
+            0.0,
+        ).tolist()
         warm_up()  # set-up, not the first tick, pays for loading (or compiling) the kernel
 
     @staticmethod
@@ -233,9 +254,11 @@ class CollisionModel:
         pin.computeDistances(self._geometry, self._data)
         out: list[PairDistance | FarPair | None] = []
         near: list[int] = []
-        for k, (pair, result) in enumerate(zip(self._pairs, self._results, strict=True)):
+        for k, (pair, result, bound) in enumerate(
+            zip(self._pairs, self._results, self._smoothing_bound, strict=True)
+        ):
             distance = result.min_distance
-            if distance > margin:
+            if distance > margin + bound:
                 out.append(FarPair(pair.name, distance))
             else:
                 near.append(k)
@@ -244,15 +267,22 @@ class CollisionModel:
             return out  # type: ignore[return-value]
         origins = np.concatenate([body_origins, self._obstacle_origins])
         axes = np.concatenate([body_rotations, self._obstacle_rotations])
-        derived = iter(self._derivatives(state, near, origins, axes))
+        derived = iter(self._derivatives(state, near, origins, axes, margin))
         return [next(derived) if p is None else p for p in out]
 
     def _derivatives(
-        self, state: DynamicsState, near: list[int], origins: np.ndarray, axes: np.ndarray
-    ) -> list[PairDistance]:
+        self,
+        state: DynamicsState,
+        near: list[int],
+        origins: np.ndarray,
+        axes: np.ndarray,
+        margin: float,
+    ) -> list[PairDistance | FarPair]:
         """PairDistance of the pairs ``near`` (indices), coal having measured them: witnesses
-        and normals read here, J_d, ḋ and the drift in one compiled call (the objects' world
-        ``origins`` (objects, 3) and ``axes`` (objects, 3, 3), bodies then obstacles)."""
+        and normals read here, J_d, ḋ and the drift in one compiled call for the exact pairs and
+        one for the smoothed pairs (the objects' world ``origins`` (objects, 3) and ``axes``
+        (objects, 3, 3), bodies then obstacles). A smoothed pair found farther than ``margin``
+        is a FarPair with coal's (exact) distance, as every far pair."""
         results = [self._results[k] for k in near]
         distance = np.array([r.min_distance for r in results])
         p1 = np.array([r.getNearestPoint1() for r in results])
@@ -265,11 +295,6 @@ class CollisionModel:
             origins[objects[:, 0]],
             origins[objects[:, 1]],
         )
-        shapes = self._shapes
-        r1, r2 = shapes.radius[objects[:, 0]], shapes.radius[objects[:, 1]]
-        a1 = p1 - r1[:, None] * normal  # core witnesses: a1 = p1 − r1 n, a2 = p2 + r2 n
-        a2 = p2 + r2[:, None] * normal
-        rho = distance + r1 + r2  # core distance, = nᵀ(a2 − a1)
         frames = [state.frame(f) for f in self._unique_frames]
         slots = len(frames) + 1
         frame_origins, twists, drifts = (
@@ -282,18 +307,47 @@ class CollisionModel:
         twists[1:] = [f.velocity_in_world for f in frames]
         drifts[1:] = [f.drift_in_world for f in frames]
         jacobians[1:] = [f.jacobian_in_world for f in frames]
-        jacobian, rate, drift = pair_derivatives(
-            normal, a1, a2, rho, self._slot[objects], shapes.kind[objects], origins[objects],
-            axes[objects], shapes.size[objects], shapes.face_start[objects],
-            shapes.face_count[objects], shapes.face_normals, shapes.face_offsets, frame_origins, twists,
-            drifts, jacobians, FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE, COPLANAR_ANGLE,
-        )  # fmt: skip
-        jacobian.setflags(write=False)
-        for array in (p1, p2, normal):
+        jacobian = np.empty((len(near), self.model.nv))
+        rate, drift = np.empty(len(near)), np.empty(len(near))
+        shapes = self._shapes
+        smoothed = self._smoothed[near]
+        if not smoothed.all():
+            exact = ~smoothed
+            pick = objects[exact]
+            r1, r2 = shapes.radius[pick[:, 0]], shapes.radius[pick[:, 1]]
+            n = normal[exact]
+            a1 = p1[exact] - r1[:, None] * n  # core witnesses: a1 = p1 − r1 n, a2 = p2 + r2 n
+            a2 = p2[exact] + r2[:, None] * n
+            rho = distance[exact] + r1 + r2  # core distance, = nᵀ(a2 − a1)
+            jacobian[exact], rate[exact], drift[exact] = pair_derivatives(
+                n, a1, a2, rho, self._slot[pick], shapes.kind[pick], origins[pick], axes[pick],
+                shapes.size[pick], shapes.face_start[pick], shapes.face_count[pick],
+                shapes.face_normals, shapes.face_offsets, frame_origins, twists, drifts, jacobians,
+                FEATURE_TOLERANCE, HULL_FEATURE_TOLERANCE, COPLANAR_ANGLE,
+            )  # fmt: skip
+        far = np.zeros(len(near), dtype=bool)
+        if smoothed.any():
+            pick = objects[smoothed]
+            within, *values = smoothed_pairs(
+                normal[smoothed], self._slot[pick], shapes.vertices, shapes.vertex_start[pick],
+                shapes.vertex_count[pick], shapes.radius[pick], origins[pick], axes[pick],
+                frame_origins, twists, drifts, jacobians, self.smoothing, margin,
+            )  # fmt: skip
+            rows = np.flatnonzero(smoothed)
+            far[rows[~within]] = True
+            keep = rows[within]
+            for target, value in zip(
+                (distance, p1, p2, normal, jacobian, rate, drift), values, strict=True
+            ):
+                target[keep] = value[within]
+            far[keep[distance[keep] > margin]] = True
+        for array in (jacobian, p1, p2, normal):
             array.setflags(write=False)
         rates, drift_values, distances = rate.tolist(), drift.tolist(), distance.tolist()
         return [
-            PairDistance(
+            FarPair(self._pairs[k].name, results[i].min_distance)
+            if far[i]
+            else PairDistance(
                 name=self._pairs[k].name,
                 distance=distances[i],
                 point_on_body_in_world=p1[i],

@@ -120,8 +120,9 @@ class ConvexHull:
         face_offsets: ``n·x + offset = 0`` on each face's plane (f,), m; ``≤ 0`` inside.
 
     A flat face has no curvature: where two bodies' flat faces (or a face and an edge) turn
-    parallel the witness points jump across them and so does J_d (d itself stays continuous);
-    see :mod:`taskstack.collision` for what that does to the torque and how it is bounded.
+    parallel the exact witness points jump across them and so does J_d (d itself stays
+    continuous); pairs without a sphere are therefore smoothed by default, see
+    :mod:`taskstack.collision.distance`.
     """
 
     points: np.ndarray
@@ -195,5 +196,5 @@ class ConvexHull:
 
 
 Shape = Sphere | Capsule | Box | ConvexHull
-#: Every shape may be a robot body; spheres and capsules keep J_d continuous (spec §7).
+#: Every shape may be a robot body (J_d continuous: pairs without a sphere are smoothed).
 RobotShape = Shape

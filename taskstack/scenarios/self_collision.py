@@ -11,7 +11,9 @@ the joint posture lowest. The table is a box whose top is at the base's height (
 base frame); the bodies of the base link stand on it and are not checked against it.
 
 The collision level has a SingularFilter (spec §6): pairs of one link against bodies that overlap
-(the Panda's four pads per finger) give nearly parallel J_d rows.
+(the Panda's four pads per finger) give nearly parallel J_d rows. The pairs are smoothed over
+``SMOOTHING_LENGTH`` (5 mm): the torque stays continuous and the joints within their velocity
+limits, the pairs kept about a centimetre farther apart than the exact distances would.
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ PATH_START, PATH_DURATION = 0.25, 4.0
 SIGMA_HIGH, SIGMA_LOW = 0.02, 0.01
 #: The table: side lengths, m; its top is at z = 0.
 TABLE_SIZE = (1.6, 1.6, 0.05)
+#: Smoothing length of the pairs, m (CollisionAvoidance's default is 1 mm). Measured on this run
+#: (integrator, MuJoCo and PyBullet alike), ε: largest torque step between ticks, largest joint
+#: speed over its limit, median distance bias: exact 19.6 N·m, 2.0×, 0; 1 mm 5.6 N·m, 2.5×,
+#: 1.9 mm; 3 mm 3.2 N·m, 1.2×, 7.8 mm; 5 mm 1.2 N·m, 0.85×, 13 mm.
+SMOOTHING_LENGTH = 5e-3
 
 
 def table() -> Obstacle:
@@ -54,10 +61,12 @@ def self_and_table(
     kp: float = DEFAULT_KP,
     kv: float = DEFAULT_KV,
     flat: Literal["exact", "capsule"] = "exact",
+    smoothing: float = SMOOTHING_LENGTH,
 ) -> CollisionAvoidance:
     """The scenario's collision group: ``robot``'s own geometry (``flat`` as in
     :func:`robot_geometry`) and its self pairs, and the table (the base link's bodies, standing
-    on it, not checked against it); safety SAFETY, buffer BUFFER, gains ``kp``, ``kv``."""
+    on it, not checked against it); safety SAFETY, buffer BUFFER, gains ``kp``, ``kv``,
+    ``smoothing`` as in CollisionAvoidance."""
     geometry = robot_geometry(robot, flat=flat)
     base = [b.name for b in geometry.bodies if geometry.moved_by.get(b.frame) == "universe"]
     return CollisionAvoidance(
@@ -68,6 +77,7 @@ def self_and_table(
         buffer=BUFFER,
         kp=kp,
         kv=kv,
+        smoothing=smoothing,
     )
 
 
@@ -79,10 +89,11 @@ def reach_in_stack(
     kp: float = DEFAULT_KP,
     kv: float = DEFAULT_KV,
     flat: Literal["exact", "capsule"] = "exact",
+    smoothing: float = SMOOTHING_LENGTH,
 ) -> Stack:
     """Collision avoidance (if ``avoid``: self pairs and the table; gains ``kp``, ``kv`` of every
     pair; with JointVelocityLimits beside it if ``guard_velocity``) > tool pose reaching in and
-    down > joint posture."""
+    down > joint posture; ``flat`` and ``smoothing`` go to :func:`self_and_table`."""
     start = context.frame()
     p0, rotation0 = np.array(start.position_in_world), np.array(start.rotation_in_world)
     target = np.array([REACH_IN * p0[0], REACH_IN * p0[1], TARGET_HEIGHT])
@@ -93,7 +104,7 @@ def reach_in_stack(
         Level([JointPosture(context.q0)], name="posture"),
     ]
     if avoid:
-        avoidance = self_and_table(context.robot, kp=kp, kv=kv, flat=flat)
+        avoidance = self_and_table(context.robot, kp=kp, kv=kv, flat=flat, smoothing=smoothing)
         top = [avoidance, JointVelocityLimits()] if guard_velocity else [avoidance]
         singular = SingularFilter(SIGMA_HIGH, SIGMA_LOW)
         levels.insert(0, Level(top, name="collision", singular=singular))

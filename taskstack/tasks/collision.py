@@ -34,6 +34,7 @@ import numpy as np
 from taskstack._checks import as_positive
 from taskstack.activation import distance_activation
 from taskstack.collision import (
+    SMOOTHING,
     Capsule,
     CollisionModel,
     ConvexHull,
@@ -72,6 +73,11 @@ class CollisionAvoidance(TaskGroup):
         kp, kv: gains of the push to the buffer's outer edge, 1/s², 1/s (default 400, 40).
         margin: pairs farther apart than this, m, get no J_d or drift (h = 0 for
             them); at least ``safety + buffer`` (the default).
+        smoothing: ε, m (default 1 mm): pairs of two shapes with flat features (capsules,
+            boxes, hulls; no sphere) are measured between their bodies smoothed over ε, whose
+            witnesses do not jump, so the torque stays continuous; their distances are then up
+            to a few ε below the exact ones (never above). 0: exact distances everywhere
+            (see :class:`~taskstack.collision.CollisionModel`).
 
     Bodies, obstacles and pairs are checked when the task is bound (frame names need the robot).
     """
@@ -88,6 +94,7 @@ class CollisionAvoidance(TaskGroup):
         kp: float = DEFAULT_KP,
         kv: float = DEFAULT_KV,
         margin: float | None = None,
+        smoothing: float = SMOOTHING,
         name: str | None = None,
     ) -> None:
         super().__init__(name=name)
@@ -121,6 +128,7 @@ class CollisionAvoidance(TaskGroup):
                     f"beyond it are skipped, so it must hold every pair with h > 0), got {margin}"
                 )
         self.margin = margin
+        self.smoothing = as_positive("smoothing (m)", smoothing, allow_zero=True)
         self._collision: CollisionModel | None = None
 
     @classmethod
@@ -153,8 +161,9 @@ class CollisionAvoidance(TaskGroup):
 
     def on_bind(self, model: ModelInfo) -> None:
         self._collision = CollisionModel(
-            model, self.bodies, self.obstacles, self.self_pairs, self.ignore_pairs
-        )
+            model, self.bodies, self.obstacles, self.self_pairs, self.ignore_pairs,
+            smoothing=self.smoothing,
+        )  # fmt: skip
         self._far_jacobian = read_only(np.zeros((1, model.nv)))
 
     @property
