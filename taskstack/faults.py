@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from taskstack.errors import UnknownNameError, ValueRangeError
+from taskstack.robot_model import robot_model
 from taskstack.robots import RobotDescription
-from taskstack.urdf import read_urdf, read_urdf_text, write_variant
+from taskstack.urdf import read_urdf_text, write_variant
 
 __all__ = ["Faults", "FaultyFeedback"]
 
@@ -81,8 +82,7 @@ class Faults:
         itself when nothing is scaled."""
         if not self.changes_the_model:
             return robot
-        tree = read_urdf(robot.urdf_path, f"robot {robot.name!r}")
-        links = [link.name for link in tree.links]
+        links = list(robot_model(robot.urdf_path, f"robot {robot.name!r}").link_names)
         scales = dict(self._scales)
         for link in scales:
             if link != "*" and link not in links:

@@ -15,10 +15,15 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from taskstack.errors import TaskError, UnknownNameError
+
+if TYPE_CHECKING:
+    from taskstack.dynamics import ModelInfo
+    from taskstack.robot_model import RobotModel
 
 __all__ = ["RobotDescription", "from_urdf", "load", "names"]
 
@@ -145,15 +150,15 @@ def load(
         )
     changes: dict[str, object] = {}
     if tool_frame is not None or home_q is not None:
-        from taskstack.urdf import read_urdf
+        from taskstack.robot_model import robot_model
 
-        tree = read_urdf(description.urdf_path, f"robot {description.name!r}")
+        info = robot_model(description.urdf_path, f"robot {description.name!r}").info
         if tool_frame is not None:
-            if tool_frame not in tree.frames():
-                raise UnknownNameError("tool frame", tool_frame, tuple(tree.frames()))
+            if tool_frame not in info.frame_names:
+                raise UnknownNameError("tool frame", tool_frame, info.frame_names)
             changes["tool_frame"] = tool_frame
         if home_q is not None:
-            changes["home_q"] = _checked_home(home_q, tree, description.urdf_path)
+            changes["home_q"] = _checked_home(home_q, info, description.urdf_path)
     if package_dirs is not None:
         changes["package_dirs"] = _paths(package_dirs)
     if srdf is not None:
@@ -176,7 +181,7 @@ def from_urdf(
     """The description of the fixed-base arm in the URDF or MJCF file ``path``, with the
     defaults of :func:`load` (``name``: the URDF's ``<robot name>``, the MJCF's file name;
     ``summary``: where it comes from)."""
-    from taskstack.urdf import read_urdf
+    from taskstack.robot_model import robot_model
 
     file = Path(path).expanduser()
     fixed_joints = _names("fixed_joints", fixed_joints)
@@ -197,36 +202,33 @@ def from_urdf(
         file = write_variant(file.stem, file, export.root, dirs)
     if fixed_joints or repair_inertia:
         file = _variant(file, tuple(fixed_joints), repair_inertia, dirs, label)
-    tree = read_urdf(file, label)
-    if not tree.movable:
+    rigid = robot_model(file, label)
+    info = rigid.info
+    if not info.joint_names:
         raise TaskError(f"{file}: the robot has no movable joint; taskstack drives arms")
-    frames = tuple(tree.frames())
     if tool_frame is None:
-        tool_frame = _last_frame(tree)
-    elif tool_frame not in frames:
-        raise UnknownNameError("tool frame", tool_frame, frames)
-    if home_q is None and mjcf_home is not None and len(mjcf_home) == len(tree.movable):
-        lower = np.array([j.lower for j in tree.movable])
-        upper = np.array([j.upper for j in tree.movable])
+        tool_frame = _last_frame(rigid)
+    elif tool_frame not in info.frame_names:
+        raise UnknownNameError("tool frame", tool_frame, info.frame_names)
+    lower, upper = np.array(info.position_lower), np.array(info.position_upper)
+    if home_q is None and mjcf_home is not None and len(mjcf_home) == info.nv:
         home = np.clip(mjcf_home, lower, upper)  # the MJCF's keyframe "home"
     elif home_q is None:
-        lower = np.array([j.lower for j in tree.movable])
-        upper = np.array([j.upper for j in tree.movable])
         bounded = np.isfinite(lower) & np.isfinite(upper)
         middle = 0.5 * (np.where(bounded, lower, 0.0) + np.where(bounded, upper, 0.0))
         # 0 when the range holds it, else the middle of a bounded range, else the finite bound
         home = np.where(bounded, middle, np.clip(0.0, lower, upper))
         home = np.where((lower <= 0.0) & (upper >= 0.0), 0.0, home)
     else:
-        home = _checked_home(home_q, tree, file)
+        home = _checked_home(home_q, info, file)
     return RobotDescription(
-        name=name or tree.name or file.stem,
+        name=name or rigid.name or file.stem,
         urdf_path=file,
         tool_frame=tool_frame,
         home_q=home,
         package_dirs=dirs,
         summary=summary
-        or f"{tree.name or file.stem} from {source}"
+        or f"{rigid.name or file.stem} from {source}"
         + (f", fixed: {', '.join(fixed_joints)}" if fixed_joints else ""),
         srdf_path=Path(srdf) if srdf is not None else _srdf_beside(source),
         notes=notes,
@@ -297,7 +299,7 @@ def _repair_inertias(root: object) -> list[str]:
         try:
             v = {k: float(inertia.get(k, "0")) for k in keys}
         except ValueError:
-            continue  # not numbers: the reader's error names them
+            continue  # not numbers: Pinocchio's reading of the copy names them
         if not all(np.isfinite(list(v.values()))):
             continue
         tensor = np.array(
@@ -307,7 +309,7 @@ def _repair_inertias(root: object) -> list[str]:
         moments, axes = np.linalg.eigh(tensor)
         largest = float(moments[2])
         if largest <= 0.0 or moments[0] < -1e-9 * largest:
-            continue  # zero, or not positive semi-definite: left to the reader's error
+            continue  # zero, or not positive semi-definite: taskstack.robot_model refuses it
         moments = np.maximum(moments, 0.0)  # round-off below 0
         if moments[0] + moments[1] >= largest:
             continue
@@ -329,9 +331,9 @@ def _repair_inertias(root: object) -> list[str]:
     return repairs
 
 
-def _checked_home(home_q: object, tree: object, file: Path) -> np.ndarray:
-    """``home_q`` as finite angles (n,) inside the joint limits of ``tree``; TaskError else."""
-    joints = tree.movable  # type: ignore[attr-defined]
+def _checked_home(home_q: object, info: ModelInfo, file: Path) -> np.ndarray:
+    """``home_q`` as finite angles (n,) inside the joint limits of ``info``; TaskError else."""
+    joints = info.joint_names
     try:
         home = np.array(home_q, dtype=float)
     except (TypeError, ValueError):
@@ -339,13 +341,15 @@ def _checked_home(home_q: object, tree: object, file: Path) -> np.ndarray:
     if home.shape != (len(joints),) or not np.all(np.isfinite(home)):
         raise TaskError(
             f"home_q must be {len(joints)} finite numbers (rad, m) for the joints "
-            f"{[j.name for j in joints]} of {file.name}, got {home_q!r}"
+            f"{list(joints)} of {file.name}, got {home_q!r}"
         )
-    for j, value in zip(joints, home, strict=True):
-        if not j.lower <= value <= j.upper:
+    for name, value, lower, upper in zip(
+        joints, home, info.position_lower, info.position_upper, strict=True
+    ):
+        if not lower <= value <= upper:
             raise TaskError(
-                f"home_q[{j.name!r}] = {value:g} is outside the joint's limits "
-                f"[{j.lower:g}, {j.upper:g}] in {file.name}"
+                f"home_q[{name!r}] = {value:g} is outside the joint's limits "
+                f"[{lower:g}, {upper:g}] in {file.name}"
             )
     return home
 
@@ -374,26 +378,27 @@ def _paths(value: object) -> tuple[Path, ...]:
 TOOL_NAMES = ("tcp", "tool", "grasp", "end_effector", "eef", "ee", "flange", "attachment")
 
 
-def _last_frame(tree: object) -> str:
+def _last_frame(rigid: RobotModel) -> str:
     """The default tool frame: the deepest link whose name says it is one (:data:`TOOL_NAMES`,
     in that order of preference); else, from the child of the last movable joint down through
     fixed joints, the last link before the tree branches (a gripper's base, not a finger)."""
-    depth = {tree.root: 0}  # type: ignore[attr-defined]
-    for joint in tree.joints:  # type: ignore[attr-defined]  (depth first: parents come first)
-        depth[joint.child] = depth[joint.parent] + 1
+    depth: dict[str, int] = {}
+    for link in rigid.links:  # depth first: parents come first
+        depth[link.name] = depth[link.parent] + 1 if link.parent else 0
     for word in TOOL_NAMES:
         pattern = re.compile(rf"(^|[^a-z]){word}", re.IGNORECASE)  # a word that starts so
-        matches = [link for link in depth if pattern.search(link) and link != tree.root]  # type: ignore[attr-defined]
+        matches = [name for name in depth if pattern.search(name) and name != rigid.root]
         if matches:
-            return max(matches, key=lambda link: depth[link])
-    children: dict[str, list[str]] = {}
-    for joint in tree.joints:  # type: ignore[attr-defined]
-        if joint.type == "fixed":
-            children.setdefault(joint.parent, []).append(joint.child)
-    link = tree.movable[-1].child  # type: ignore[attr-defined]
-    while len(children.get(link, ())) == 1:
-        link = children[link][0]
-    return link
+            return max(matches, key=lambda name: depth[name])
+    fixed_children: dict[str, list[str]] = {}
+    for link in rigid.links:
+        if link.parent and not link.movable:
+            fixed_children.setdefault(link.parent, []).append(link.name)
+    last = rigid.info.joint_names[-1]
+    name = next(link.name for link in rigid.links if link.joint == last)
+    while len(fixed_children.get(name, ())) == 1:
+        name = fixed_children[name][0]
+    return name
 
 
 def names() -> list[str]:

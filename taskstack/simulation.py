@@ -14,8 +14,8 @@ one engine), no joint damping or armature, no friction (friction a user wants is
 not clamped to the URDF effort limits. An engine-specific option may switch one on, documented by its
 backend: e.g. ``joint_limits=True`` on the ``mujoco`` simulator (soft limit constraints) and on the
 ``pybullet`` simulator (hard limit constraints and Bullet's joint-speed clamp); the embedded
-``integrator`` has none. Backends load the URDF themselves; the order of q is the one
-:func:`taskstack.urdf.read_urdf` gives (Pinocchio's).
+``integrator`` has none. Backends load the URDF themselves; the order of q is Pinocchio's
+(:func:`taskstack.robot_model.robot_model`), their joints mapped to it by name.
 """
 
 from __future__ import annotations

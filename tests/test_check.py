@@ -37,7 +37,8 @@ def test_a_urdf_with_damping_and_friction_is_normalised_and_reported():
     assert "joint 'joint1': friction loss 1 set to 0" in mujoco.normalisation
     pybullet = next(s for s in report.simulators if s.simulator == "pybullet")
     assert pybullet.step_error < 1e-10
-    assert any("no <inertial>" in line for line in pybullet.normalisation)
+    # its root link "world" has no <inertial>; Bullet's fixed base has no mass either: unchanged
+    assert not any("link 'world'" in line for line in pybullet.normalisation)
 
 
 def test_failures_are_reported_not_raised():
@@ -87,9 +88,9 @@ def test_a_massless_link_on_a_joint_gets_one_rule_on_every_simulator(tmp_path):
     assert report.passed, report.table()
     rows = {s.simulator: s for s in report.simulators}
     assert any(
-        "link 'mid': no mass in the URDF, on a joint" in c for c in rows["mujoco"].normalisation
+        "link 'mid': no mass in the model, on a joint" in c for c in rows["mujoco"].normalisation
     )
-    assert any("link 'mid': no <inertial>" in c for c in rows["pybullet"].normalisation)
+    assert any("link 'mid': no mass in the model" in c for c in rows["pybullet"].normalisation)
 
 
 def _chain(tmp_path, name: str, mid: str, axis: str = "0 1 0", joints: int = 2) -> Path:

@@ -19,7 +19,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 import pytest
-from test_urdf import fork_urdf
+from test_robot_model import fork_urdf
 
 from taskstack import Controller, JointPosture, Level, Pose, Stack
 from taskstack.errors import (
@@ -85,7 +85,7 @@ def test_model_info_equals_pinocchios(name):
 def test_compiled_model_options(name):
     robot, *_ = _backends(name)
     mj = load_mujoco()
-    model, tree, joints = build_model(robot, dt=0.001)
+    model, rigid, joints = build_model(robot, dt=0.001)
     flags = mj.mjtDisableBit
     assert model.opt.timestep == 0.001
     assert model.opt.integrator == mj.mjtIntegrator.mjINT_EULER
@@ -94,13 +94,16 @@ def test_compiled_model_options(name):
     for array in (model.dof_damping, model.dof_armature, model.dof_frictionloss):
         np.testing.assert_array_equal(array, 0.0)
     bodies = {model.body(i).name for i in range(model.nbody)}
-    assert set(tree.link_names) <= bodies  # fusestatic="false": links on fixed joints stay bodies
-    assert joints.names == tree.joint_names
-    for joint in tree.movable:  # the ranges stay in the model, as MuJoCo imports them
-        jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, joint.name)
-        assert bool(model.jnt_limited[jid]) == bool(np.isfinite(joint.lower))
+    assert set(rigid.link_names) <= bodies  # fusestatic="false": links on fixed joints stay bodies
+    info = rigid.info
+    assert joints.names == info.joint_names
+    for name, lower, upper in zip(  # the ranges stay in the model, as MuJoCo imports them
+        info.joint_names, info.position_lower, info.position_upper, strict=True
+    ):
+        jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
+        assert bool(model.jnt_limited[jid]) == bool(np.isfinite(lower))
         if model.jnt_limited[jid]:
-            np.testing.assert_allclose(model.jnt_range[jid], [joint.lower, joint.upper])
+            np.testing.assert_allclose(model.jnt_range[jid], [lower, upper])
     limited, *_ = build_model(robot, dt=0.001, joint_limits=True)  # only the limits enabled
     assert not limited.opt.disableflags & int(flags.mjDSBL_LIMIT)
     assert limited.opt.disableflags == model.opt.disableflags & ~int(flags.mjDSBL_LIMIT)
@@ -126,7 +129,7 @@ def test_the_urdfs_own_mujoco_settings_are_overridden(arm6, tmp_path):
 
 
 def test_branching_tree_joint_order_and_independent_joints(tmp_path):
-    """A branched robot (children ordered by joint name, see test_urdf.py) has Pinocchio's joint
+    """A branched robot (children ordered by joint name, see test_robot_model.py) has Pinocchio's joint
     order and dynamics; its joints move independently (MuJoCo's equality constraints, which a
     URDF <mimic> would become, are disabled; the reader refuses a <mimic> anyway)."""
     urdf = tmp_path / "fork.urdf"
@@ -296,9 +299,9 @@ def test_bad_robot_files(tmp_path, arm6):
         path.write_text(text)
         return RobotDescription(name, path, "tool0", arm6.home_q)
 
-    with pytest.raises(TaskError, match="not well-formed XML"):
+    with pytest.raises(TaskError, match="Pinocchio cannot read it as a URDF: Error=XML_ERROR"):
         MujocoSimulator(robot_from("<robot name='x'><link", "broken"))
-    with pytest.raises(TaskError, match=r"not a URDF \(root element <mujoco>"):
+    with pytest.raises(TaskError, match="Could not find the 'robot' element"):
         MujocoSimulator(robot_from("<mujoco/>", "mjcf"))
     floating = arm6.urdf_path.read_text().replace('type="fixed"', 'type="floating"')
     with pytest.raises(TaskError, match=r"one-DOF joints .*tool0_joint \(floating\)"):

@@ -401,7 +401,7 @@ def test_load_checks_its_inputs_and_the_review_cases(tmp_path, monkeypatch):
     nolimit.write_text(half.read_text().replace(
         '<limit lower="0.2" upper="1e308" effort="10" velocity="2"/>', ""
     ))  # fmt: skip
-    with pytest.raises(TaskError, match=r"joint 'p' \(prismatic\) has no <limit>"):
+    with pytest.raises(TaskError, match=r"Joint \[p\] is of type PRISMATIC without limits"):
         robots.load(nolimit)
 
 
@@ -432,5 +432,5 @@ def test_repair_inertia_review_cases(tmp_path):
         text = (f'ixx="{T[0][0]!r}" ixy="{T[0][1]!r}" ixz="0" iyy="{T[1][1]!r}" iyz="0" '
                 f'izz="{T[2][2]!r}"')  # fmt: skip
         robots.load(arm(text), repair_inertia=True)
-    with pytest.raises(TaskError, match="not finite numbers"):
+    with pytest.raises(TaskError, match="inertia element ixx is not a valid double"):
         robots.load(arm('ixx="abc" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"'), repair_inertia=True)

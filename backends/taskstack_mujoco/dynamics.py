@@ -25,7 +25,7 @@ import numpy as np
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo, frozen, joint_vector
 from taskstack.errors import TaskError
 from taskstack.robots import RobotDescription
-from taskstack_mujoco.model import JointMap, body_ids, build_model, load_mujoco, model_info
+from taskstack_mujoco.model import JointMap, body_ids, build_model, load_mujoco
 
 if TYPE_CHECKING:
     import mujoco
@@ -91,11 +91,11 @@ class MujocoDynamics:
 
     def __init__(self, robot: RobotDescription) -> None:
         self._mj = load_mujoco()
-        self._model, tree, self._joints = build_model(robot)
+        self._model, rigid, self._joints = build_model(robot)
         self._data = self._mj.MjData(self._model)
         self._scratch = self._mj.MjData(self._model)  # for g, on demand
-        self._info = model_info(robot, tree)
-        self._body = body_ids(self._mj, self._model, tree, f"robot {robot.name!r}")
+        self._info = rigid.model_info(robot.name)
+        self._body = body_ids(self._mj, self._model, rigid, f"robot {robot.name!r}")
         nv = self._model.nv
         self._jacp, self._jacr = np.zeros((3, nv)), np.zeros((3, nv))
         self._dotp, self._dotr = np.zeros((3, nv)), np.zeros((3, nv))

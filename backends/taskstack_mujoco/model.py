@@ -1,8 +1,8 @@
 """Build a MuJoCo model from a robot description, once, at set-up, and map its joints by name.
 
-The URDF is read twice: by :func:`taskstack.urdf.read_urdf` (joint order, frames, limits; no MuJoCo
-needed) and by MuJoCo's own URDF importer into an ``MjSpec``, which :func:`mujoco_spec` then edits
-so that MuJoCo's model is the rigid-body model Pinocchio builds from the same file (robot
+The robot's model is Pinocchio's (:func:`taskstack.robot_model.robot_model`: joint order,
+frames, limits, each link's mass); MuJoCo's own URDF importer reads the file into an ``MjSpec``,
+which :func:`mujoco_spec` then edits so that MuJoCo's model is that rigid-body model (robot
 descriptions carry no simulator settings; these are forced here, whatever the URDF's own
 ``<mujoco>`` element says):
 
@@ -28,8 +28,8 @@ none), ``opt.timestep`` is set to dt, and these constraint families are disabled
   soft constraints that act only once a joint is beyond its range (engine-specific: a joint driven
   into a limit overshoots it a little, by an amount set by ``jnt_solref``/``jnt_solimp``).
 
-The joint order is Pinocchio's, as :func:`taskstack.urdf.read_urdf` gives it (tests check that it
-equals ``PinocchioDynamics(robot).model.joint_names`` for every registered robot).
+MuJoCo's joints are mapped to Pinocchio's order by name, its bodies to the frames by the links
+they move with.
 """
 
 from __future__ import annotations
@@ -44,10 +44,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from taskstack._checks import as_positive
-from taskstack.dynamics import ModelInfo
 from taskstack.errors import MissingDependencyError, TaskError
+from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
-from taskstack.urdf import UrdfTree, parse_urdf, read_urdf_text, resolve_mesh
+from taskstack.urdf import resolve_mesh
 
 if TYPE_CHECKING:
     import mujoco
@@ -58,7 +58,6 @@ __all__ = [
     "body_ids",
     "build_model",
     "load_mujoco",
-    "model_info",
     "mujoco_spec",
 ]
 
@@ -92,7 +91,7 @@ def load_mujoco() -> ModuleType:
 
 
 def mujoco_spec(
-    mj: ModuleType, robot: RobotDescription, tree: UrdfTree, label: str
+    mj: ModuleType, robot: RobotDescription, model: RobotModel, label: str
 ) -> tuple[mujoco.MjSpec, list[str]]:
     """MuJoCo's spec of ``robot``'s URDF, edited as the module docstring says, and one line per
     change to the robot's model."""
@@ -122,7 +121,7 @@ def mujoco_spec(
             spec.delete(geom)
     for mesh in [m for m in spec.meshes if m.name in undecodable]:
         spec.delete(mesh)
-    links = {link.name: link for link in tree.links}
+    links = {link.name: link for link in model.links}
     for body in spec.bodies:
         link = links.get(body.name)
         if link is None or not len(body.joints):
@@ -130,13 +129,13 @@ def mujoco_spec(
         if link.mass == 0.0:
             body.mass = MASSLESS_BODY[0]
             changes.append(
-                f"link {body.name!r}: no mass in the URDF, on a joint; MuJoCo, which needs "
+                f"link {body.name!r}: no mass in the model, on a joint; MuJoCo, which needs "
                 f"one, gets {MASSLESS_BODY[0]:g} kg"
             )
         if not link.has_inertia:
             body.fullinertia = [MASSLESS_BODY[1]] * 3 + [0.0] * 3
             changes.append(
-                f"link {body.name!r}: no inertia in the URDF, on a joint; MuJoCo, which needs "
+                f"link {body.name!r}: no inertia in the model, on a joint; MuJoCo, which needs "
                 f"one, gets {MASSLESS_BODY[1]:g} kg·m²"
             )
     return spec, changes
@@ -162,8 +161,9 @@ class JointMap:
 
 def build_model(
     robot: RobotDescription, dt: float = 0.002, *, joint_limits: bool = False
-) -> tuple[mujoco.MjModel, UrdfTree, JointMap]:
-    """The MuJoCo model of ``robot``'s URDF (see the module docstring), its tree and joint map.
+) -> tuple[mujoco.MjModel, RobotModel, JointMap]:
+    """The MuJoCo model of ``robot``'s URDF (see the module docstring), the robot's model
+    (Pinocchio's) and the joint map.
 
     Args:
         robot: the robot description.
@@ -174,8 +174,8 @@ def build_model(
     dt = as_positive("dt", dt)
     label = f"robot {robot.name!r}"
     path = Path(robot.urdf_path)
-    tree = parse_urdf(read_urdf_text(path, label), path, label)
-    spec, changes = mujoco_spec(mj, robot, tree, label)
+    rigid = robot_model(path, label)
+    spec, changes = mujoco_spec(mj, robot, rigid, label)
     try:
         model = spec.compile()
     except ValueError as exc:
@@ -194,32 +194,18 @@ def build_model(
     model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_EQUALITY)
     if not joint_limits:
         model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
-    joints = _joint_map(mj, model, tree, label)
-    return model, tree, dataclasses.replace(joints, changes=tuple(changes))
+    joints = _joint_map(mj, model, rigid, label)
+    return model, rigid, dataclasses.replace(joints, changes=tuple(changes))
 
 
 #: Mesh formats MuJoCo cannot read (visuals are discarded anyway; contacts are off).
 UNDECODABLE_MESHES = (".dae",)
 
 
-def model_info(robot: RobotDescription, tree: UrdfTree) -> ModelInfo:
-    """The ModelInfo of ``tree``: Pinocchio's joint order, frame names and URDF limits."""
-    joints = tree.movable
-    return ModelInfo(
-        name=robot.name,
-        joint_names=tree.joint_names,
-        frame_names=tuple(tree.frames()),
-        position_lower=np.array([j.lower for j in joints], dtype=float),
-        position_upper=np.array([j.upper for j in joints], dtype=float),
-        velocity_limit=np.array([j.velocity for j in joints], dtype=float),
-        effort_limit=np.array([j.effort for j in joints], dtype=float),
-    )
-
-
-def body_ids(mj: ModuleType, model: mujoco.MjModel, tree: UrdfTree, label: str) -> list[int]:
-    """MuJoCo body id per frame of ``tree.frames()`` (``universe`` and the root link's parent: 0)."""
+def body_ids(mj: ModuleType, model: mujoco.MjModel, rigid: RobotModel, label: str) -> list[int]:
+    """MuJoCo body id per ModelInfo frame: the body of the link it moves with."""
     ids = []
-    for frame, link in tree.frames().items():
+    for frame, link in rigid.frame_links.items():
         body = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, link)
         if body < 0:
             raise TaskError(
@@ -230,19 +216,20 @@ def body_ids(mj: ModuleType, model: mujoco.MjModel, tree: UrdfTree, label: str) 
     return ids
 
 
-def _joint_map(mj: ModuleType, model: mujoco.MjModel, tree: UrdfTree, label: str) -> JointMap:
+def _joint_map(mj: ModuleType, model: mujoco.MjModel, rigid: RobotModel, label: str) -> JointMap:
+    names = rigid.info.joint_names
     mujoco_names = [model.joint(i).name for i in range(model.njnt)]
-    if sorted(mujoco_names) != sorted(tree.joint_names):
+    if sorted(mujoco_names) != sorted(names):
         raise TaskError(
-            f"{label}: MuJoCo's joints {mujoco_names} are not the URDF's one-DOF joints "
-            f"{list(tree.joint_names)}"
+            f"{label}: MuJoCo's joints {mujoco_names} are not the robot's one-DOF joints "
+            f"{list(names)}"
         )
     one_dof = (int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE))
     qpos, dof = [], []
-    for name in tree.joint_names:
+    for name in names:
         jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
         if int(model.jnt_type[jid]) not in one_dof:
             raise TaskError(f"{label}: MuJoCo imported joint {name!r} with more than one DOF")
         qpos.append(int(model.jnt_qposadr[jid]))
         dof.append(int(model.jnt_dofadr[jid]))
-    return JointMap(tree.joint_names, np.array(qpos), np.array(dof))
+    return JointMap(names, np.array(qpos), np.array(dof))

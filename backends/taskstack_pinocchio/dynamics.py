@@ -23,7 +23,7 @@ class PinocchioDynamics:
     def __init__(self, robot: RobotDescription) -> None:
         self._model = build_model(robot)
         self._data = self._model.createData()
-        self._info, self._pin_frame = model_info(robot, self._model)
+        self._info, self._pin_frame = model_info(robot)
         self._n = self._model.nv
         self._configuration = Configuration.of(self._model)
         # Pinocchio < 4 fills only the upper triangle of data.M.

@@ -13,42 +13,15 @@ import numpy as np
 import pinocchio as pin
 
 from taskstack.dynamics import ModelInfo
-from taskstack.errors import TaskError
+from taskstack.robot_model import robot_model
 from taskstack.robots import RobotDescription
-from taskstack.urdf import read_urdf
 
 
 def build_model(robot: RobotDescription) -> pin.Model:
-    """The Pinocchio model of ``robot``'s URDF (fixed base, one DOF per joint).
-
-    The file is checked by :func:`taskstack.urdf.read_urdf` first (TaskError naming the file and the
-    fault: malformed XML, not a tree, unsupported joint types, ...), and Pinocchio's joint order must
-    be the one that reader gives, which the other backends use.
-    """
-    label = f"robot {robot.name!r}"
-    tree = read_urdf(robot.urdf_path, label)
-    try:
-        model = pin.buildModelFromUrdf(str(robot.urdf_path))
-    except ValueError as exc:
-        raise TaskError(f"{label}: Pinocchio cannot read {robot.urdf_path}: {exc}") from None
-    multi = [
-        model.names[j]
-        for j in range(1, model.njoints)
-        if model.joints[j].nv != 1 or model.joints[j].nq not in (1, 2)
-    ]
-    if multi:
-        raise TaskError(
-            f"{label}: taskstack supports fixed-base arms with one-DOF joints "
-            f"(revolute, continuous, prismatic); joints with other parametrisations: {multi}"
-        )
-    names = tuple(model.names[j] for j in range(1, model.njoints))
-    if names != tree.joint_names:
-        raise TaskError(
-            f"{label}: Pinocchio {pin.__version__} orders the joints of {robot.urdf_path} as "
-            f"{list(names)}, taskstack.urdf as {list(tree.joint_names)}; the simulators follow "
-            "taskstack.urdf, so this Pinocchio version is not supported"
-        )
-    return model
+    """Pinocchio's model of ``robot``'s URDF (fixed base, one DOF per joint), as
+    :func:`taskstack.robot_model.robot_model` reads and checks it (TaskError naming the file and
+    the fault: not a URDF, unsupported joints, impossible inertias, ...)."""
+    return pin.Model(robot_model(robot.urdf_path, f"robot {robot.name!r}").pinocchio)  # a copy
 
 
 @dataclass(frozen=True)
@@ -98,31 +71,9 @@ class Configuration:
         return lower, upper
 
 
-def model_info(robot: RobotDescription, model: pin.Model) -> tuple[ModelInfo, list[int]]:
-    """The ModelInfo of ``model`` and, per ModelInfo frame index, the Pinocchio frame id.
-
-    Frame names are unique in ModelInfo; where Pinocchio holds a joint frame and a body frame of the
-    same name, the first (in model order) wins.
-    """
-    names: list[str] = []
-    pin_ids: list[int] = []
-    for fid, frame in enumerate(model.frames):
-        if frame.name not in names:
-            names.append(frame.name)
-            pin_ids.append(fid)
-
-    def limit(values: np.ndarray, default: float) -> np.ndarray:
-        out = np.array(values, dtype=float)
-        out[~np.isfinite(out) | (np.abs(out) >= 1e300)] = default
-        return out
-
-    info = ModelInfo(
-        name=robot.name,
-        joint_names=tuple(model.names[j] for j in range(1, model.njoints)),
-        frame_names=tuple(names),
-        position_lower=limit(Configuration.of(model).position_limits(model)[0], -np.inf),
-        position_upper=limit(Configuration.of(model).position_limits(model)[1], np.inf),
-        velocity_limit=limit(model.velocityLimit, np.inf),
-        effort_limit=limit(model.effortLimit, np.inf),
-    )
-    return info, pin_ids
+def model_info(robot: RobotDescription) -> tuple[ModelInfo, tuple[int, ...]]:
+    """The ModelInfo of ``robot`` and, per ModelInfo frame index, the Pinocchio frame id
+    (:class:`taskstack.robot_model.RobotModel`: frame names unique, the first in model order
+    wins)."""
+    model = robot_model(robot.urdf_path, f"robot {robot.name!r}")
+    return model.model_info(robot.name), model.pinocchio_frames

@@ -3,8 +3,8 @@
 One headless (DIRECT) physics server per instance, so several simulators can run side by side; every
 call goes to that server through a :class:`pybullet_utils.bullet_client.BulletClient`, never to
 PyBullet's global default client. PyBullet is imported when a simulator is built, not when the
-plugin registers it. The joint order (Pinocchio's) and the links without ``<inertial>`` come from
-:func:`taskstack.urdf.read_urdf`; no other backend is involved.
+plugin registers it. The joint order (Pinocchio's) and the links without mass come from
+:func:`taskstack.robot_model.robot_model`; no other backend is involved.
 
 Set-up that makes Bullet's model the URDF's model (A, b, g agree with Pinocchio to ~1e-13):
 
@@ -48,9 +48,9 @@ import numpy as np
 
 from taskstack._checks import as_array, as_positive
 from taskstack.errors import DivergenceError, MissingDependencyError, TaskError, TaskstackError
+from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
-from taskstack.urdf import UrdfTree, read_urdf
 
 __all__ = ["DEFAULT_DT", "GRAVITY", "PybulletSimulator"]
 
@@ -80,9 +80,9 @@ def _import_pybullet() -> tuple[ModuleType, type]:
 class PybulletSimulator:
     """Closed-loop simulation of a fixed-base arm in PyBullet, stepped by joint torques.
 
-    Joint vectors are in the order of the robot model (Pinocchio's, from
-    :func:`taskstack.urdf.read_urdf`); PyBullet's joints are mapped to it by name, its fixed joints
-    skipped.
+    Joint vectors are in the order of the robot model (Pinocchio's,
+    :func:`taskstack.robot_model.robot_model`); PyBullet's joints are mapped to it by name, its
+    fixed joints skipped.
 
     Args:
         robot: the robot description (PyBullet loads its URDF).
@@ -96,15 +96,15 @@ class PybulletSimulator:
         self, robot: RobotDescription, dt: float = DEFAULT_DT, *, joint_limits: bool = False
     ) -> None:
         self._dt = as_positive("dt", dt)
-        tree = read_urdf(robot.urdf_path, f"robot {robot.name!r}")
-        robot, bullet_changes = _bullet_copy(robot, tree)
+        rigid = robot_model(robot.urdf_path, f"robot {robot.name!r}")
+        robot, bullet_changes = _bullet_copy(robot)
         pybullet, bullet_client = _import_pybullet()
         self._pb = pybullet
         self._name = robot.name
-        self._joint_names = tree.joint_names
+        self._joint_names = rigid.info.joint_names
         self._client: Any = bullet_client(connection_mode=pybullet.DIRECT)
         try:
-            self._body = self._load(robot, tree)
+            self._body = self._load(robot, rigid)
             self._joints, self._dofs = self._map_joints(robot)
             if not joint_limits:
                 self._remove_joint_limits()
@@ -115,7 +115,7 @@ class PybulletSimulator:
         self.normalisation = (*bullet_changes, *self.normalisation)
         self.reset(np.array(robot.home_q, dtype=float))
 
-    def _load(self, robot: RobotDescription, tree: UrdfTree) -> int:
+    def _load(self, robot: RobotDescription, rigid: RobotModel) -> int:
         pb, client = self._pb, self._client
         client.setGravity(*GRAVITY)
         client.setRealTimeSimulation(0)
@@ -140,7 +140,7 @@ class PybulletSimulator:
         self.normalisation = (
             "every link: Bullet's default linear and angular damping (0.04) and joint damping "
             "set to 0",
-            *self._zero_links_without_inertial(body, tree),
+            *self._zero_massless_links(body, rigid),
         )
         # calculateInverseDynamics takes the base's frame (in Bullet, the URDF <inertial> frame of the
         # base link) to be the world frame (btMultiBodyTreeCreator sets it to identity), so it must
@@ -152,25 +152,30 @@ class PybulletSimulator:
         self._gravity_in_base = tuple(float(x) for x in world_to_base @ np.array(GRAVITY))
         return body
 
-    def _zero_links_without_inertial(self, body: int, tree: UrdfTree) -> list[str]:
-        """Mass 0 and zero inertia for the links the URDF gives no ``<inertial>`` (Bullet: 1 kg);
-        one line per link changed."""
+    def _zero_massless_links(self, body: int, rigid: RobotModel) -> list[str]:
+        """Mass 0 and zero inertia in Bullet for the links without mass or inertia in the model
+        (Bullet gives a link without an ``<inertial>`` 1 kg); one line per link changed."""
         changes = []
         client = self._client
         index = {client.getBodyInfo(body)[_BODY_BASE_NAME].decode(): _BASE_LINK}
         for joint in range(client.getNumJoints(body)):
             index[client.getJointInfo(body, joint)[_INFO_LINK].decode()] = joint
-        for link in tree.links:
-            if link.has_inertial:
+        for link in rigid.links:
+            if link.mass > 0.0 or link.has_inertia:
                 continue
             if link.name not in index:
                 raise TaskError(
-                    f"{tree.path}: PyBullet has no link {link.name!r}; its links: "
+                    f"{rigid.path}: PyBullet has no link {link.name!r}; its links: "
                     f"{', '.join(index)}"
                 )
+            mass = float(client.getDynamicsInfo(body, index[link.name])[0])
+            if mass == 0.0:
+                continue
             client.changeDynamics(body, index[link.name], mass=0.0)
             client.changeDynamics(body, index[link.name], localInertiaDiagonal=[0.0] * 3)
-            changes.append(f"link {link.name!r}: no <inertial>, Bullet's 1 kg set to 0")
+            changes.append(
+                f"link {link.name!r}: no mass in the model, Bullet's {mass:g} kg set to 0"
+            )
         return changes
 
     def _remove_joint_limits(self) -> None:
@@ -316,7 +321,7 @@ class PybulletSimulator:
             )
 
 
-def _bullet_copy(robot: RobotDescription, tree: UrdfTree) -> tuple[RobotDescription, list[str]]:
+def _bullet_copy(robot: RobotDescription) -> tuple[RobotDescription, list[str]]:
     """``robot`` as Bullet must load it to hold the URDF's dynamics (a URDF copy when anything
     changes), and one line per change:
 
@@ -337,15 +342,17 @@ def _bullet_copy(robot: RobotDescription, tree: UrdfTree) -> tuple[RobotDescript
 
     root = ET.fromstring(read_urdf_text(robot.urdf_path))
     changes = []
-    long = {j.name: j for j in tree.movable if abs(math.hypot(*j.axis) - 1.0) > 1e-12}
     for element in root.findall("joint"):
-        joint = long.get(element.get("name", ""))
-        axis = None if joint is None else element.find("axis")
-        if joint is None or axis is None:
+        axis = element.find("axis")
+        if element.get("type") == "fixed" or axis is None:
             continue
-        length = math.hypot(*joint.axis)
-        axis.set("xyz", " ".join(repr(c / length) for c in joint.axis))
-        changes.append(f"joint {joint.name!r}: axis of length {length:.6g} made unit (Bullet)")
+        values = [float(v) for v in axis.get("xyz", "1 0 0").split()]  # Pinocchio read them
+        length = math.hypot(*values)
+        if abs(length - 1.0) <= 1e-12:
+            continue
+        axis.set("xyz", " ".join(repr(c / length) for c in values))
+        name = element.get("name", "")
+        changes.append(f"joint {name!r}: axis of length {length:.6g} made unit (Bullet)")
     children = {child.get("link") for child in root.findall("joint/child")}
     for link in root.findall("link"):
         change = _bullet_inertial(link, is_root=link.get("name") not in children)
