@@ -30,6 +30,7 @@ import dataclasses
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -49,6 +50,11 @@ __all__ = ["LinkFacts", "RobotModel", "robot_model"]
 INERTIA_RTOL = 1e-6
 
 _T = TypeVar("_T")
+#: Held while the standard error is captured (file descriptor 2 belongs to the whole process).
+_STDERR = threading.Lock()
+#: Below this, relative to its joint's whole inertia, a link's own mass or moment is round-off of
+#: the subtraction that gives it (zero).
+ROUND_OFF = 1e-12
 #: The URDF types of Pinocchio's joints with more than one degree of freedom.
 _URDF_TYPE = {"JointModelFreeFlyer": "floating", "JointModelPlanar": "planar"}
 
@@ -82,7 +88,8 @@ class RobotModel:
         path: the file (absolute).
         name: its ``<robot name>``.
         info: the ModelInfo tasks bind against (joint order and limits, frame names).
-        pinocchio: Pinocchio's model (a fixed base; continuous joints as (cos θ, sin θ)).
+        pinocchio: Pinocchio's model (a fixed base; continuous joints as (cos θ, sin θ)), shared
+            by every user of this file's RobotModel: do not change it (copy it: ``pin.Model(m)``).
         pinocchio_frames: per ModelInfo frame, its Pinocchio frame id.
         frame_links: ModelInfo frame → the link it moves with (module docstring).
         links: every link, depth first (Pinocchio's order).
@@ -134,17 +141,17 @@ def robot_model(path: str | os.PathLike[str], label: str = "") -> RobotModel:
     except OSError as exc:
         raise TaskError(f"{_prefix(label)}cannot read the URDF {file}: {exc.strerror}") from None
     try:
-        return _cached(file, stat.st_size, stat.st_mtime_ns)
+        return _cached(file, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_ino)
     except TaskError as exc:  # the file's faults, told with the caller's label
         raise TaskError(f"{_prefix(label)}{exc}") from None
 
 
 @lru_cache(maxsize=64)
-def _cached(file: Path, size: int, mtime: int) -> RobotModel:
-    del size, mtime  # the cache key: a file rewritten is read again
+def _cached(file: Path, *version: int) -> RobotModel:
+    del version  # the cache key (size, times, inode): a file rewritten is read again
     where = str(file)
     try:
-        model = _quoting_stderr(lambda: pin.buildModelFromUrdf(str(file), True))
+        model = _quoting_stderr(lambda: pin.buildModelFromUrdf(str(file), mimic=True))
     except _ReadError as exc:
         hint = _mimic_hint(file) if "mimic" in str(exc) else ""
         raise TaskError(f"{where}: Pinocchio cannot read it as a URDF: {exc}{hint}") from None
@@ -198,12 +205,13 @@ def _quoting_stderr(call: Callable[[], _T]) -> _T:
     _ReadError if it raises or if urdfdom reported an error there (it says what is wrong; a
     ``<inertial>`` it cannot parse it drops, and Pinocchio builds the link without mass),
     written through if neither."""
-    sys.stderr.flush()
-    with tempfile.TemporaryFile() as capture:
+    failure: BaseException | None = None
+    with _STDERR, tempfile.TemporaryFile() as capture:  # fd 2 is the process's: one at a time
+        if sys.stderr is not None:
+            sys.stderr.flush()
         saved = os.dup(2)
-        os.dup2(capture.fileno(), 2)
-        failure: BaseException | None = None
         try:
+            os.dup2(capture.fileno(), 2)
             result = call()
         except (ValueError, RuntimeError) as exc:
             failure = exc
@@ -214,7 +222,7 @@ def _quoting_stderr(call: Callable[[], _T]) -> _T:
         text = capture.read().decode("utf-8", errors="replace")
     lines = [line.strip() for line in text.splitlines() if line.strip().startswith("Error:")]
     if failure is None and not lines:
-        if text:
+        if text and sys.stderr is not None:
             sys.stderr.write(text)
         return result
     reasons = [line.removeprefix("Error:").strip() for line in lines]
@@ -323,13 +331,14 @@ def _checked_inertia(
     """A link's own mass ≥ 0 and rotational inertia a body can have (from its spatial inertia
     matrix (6, 6) in its frame), else TaskError naming it; what is below round-off of the
     subtraction (relative to ``scale``, its joint's whole mass, kg, and largest moment, kg·m²)
-    is zero. Returns its mass and whether it has a rotational inertia."""
+    is zero (ROUND_OFF); the inertia checks have a relative slack of INERTIA_RTOL (inertias
+    written with few digits). Returns its mass and whether it has a rotational inertia."""
     mass = float(matrix[0, 0])
     if not np.all(np.isfinite(matrix)):
         raise TaskError(f"{where}: link {link!r} has a mass or an inertia that is not finite")
-    if mass < -INERTIA_RTOL * scale[0]:
+    if mass < -ROUND_OFF * scale[0]:
         raise TaskError(f"{where}: link {link!r} has mass {mass:g} kg; a mass is >= 0")
-    mass = mass if mass > INERTIA_RTOL * scale[0] else 0.0
+    mass = mass if mass > ROUND_OFF * scale[0] else 0.0
     moment = matrix[3:, :3]  # m [c]×
     lever = np.array([moment[2, 1], moment[0, 2], moment[1, 0]])
     tensor = matrix[3:, 3:]  # about the frame's origin
@@ -338,7 +347,7 @@ def _checked_inertia(
         cross = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
         tensor = tensor + mass * cross @ cross  # about the centre of mass
     moments = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
-    slack = INERTIA_RTOL * max(scale[1], float(np.abs(moments).max()))
+    slack = max(INERTIA_RTOL * float(np.abs(moments).max()), ROUND_OFF * scale[1])
     a, b, c3 = (float(m) for m in moments)
     if a < -slack or a + b < c3 - slack:
         positive = a >= -slack

@@ -506,7 +506,8 @@ def test_smoothed_pairs_against_finite_differences_and_the_exact_distance():
         for pair, reference in zip(smoothed.evaluate(state), exact.evaluate(state), strict=True):
             first, second = pair.name.split("~")
             bound = 1e-3 * (np.log(counts[first]) + np.log(counts[second]))
-            assert reference.distance - bound <= pair.distance <= reference.distance + 1e-12
+            # never above the exact one, to coal's GJK tolerance (1e-10)
+            assert reference.distance - bound <= pair.distance <= reference.distance + 1e-9
             gaps.append(reference.distance - pair.distance)
             np.testing.assert_allclose(
                 pair.point_on_other_in_world - pair.point_on_body_in_world,
@@ -577,7 +578,7 @@ def test_smoothing_leaves_sphere_pairs_exact_and_is_checked(arm6, dynamics):
         else:
             assert b.distance < a.distance
     body = RobotBody("tip", arm6.tool_frame, Sphere(0.05))
-    for bad in (-1e-3, float("nan"), "1mm"):
+    for bad in (-1e-3, float("nan"), "1mm", True, 1e-7, float("inf")):
         with pytest.raises(ValueRangeError, match="smoothing"):
             CollisionModel(dynamics.model, [body], smoothing=bad)  # type: ignore[arg-type]
     with pytest.raises(ValueRangeError, match="smoothing"):
@@ -613,3 +614,29 @@ def test_a_mesh_obstacle_from_its_file(tmp_path):
         ConvexHull.from_file(tmp_path / "none.stl")
     with pytest.raises(ValueRangeError, match="mesh scale must be positive"):
         ConvexHull.from_file(stl, scale=0.0)
+
+
+def test_crossing_capsules_are_smoothed_from_the_right_normal(arm6, dynamics):
+    """Two capsules whose axes cross (coal gives no normal: the cores meet): the smoothed
+    distance is the smoothed bodies' (Newton restarted from other normals when it ends on a
+    saddle), within its bound of the exact one, and moving the bar 1 µm changes it by less
+    than 1 µm."""
+    model = dynamics.model
+    frame = model.frame_names[-1]
+    fid = model.frame_id(frame)
+    home = dynamics.compute(arm6.home_q, np.zeros(6), (fid,)).frame(fid)
+    rotation = home.rotation_in_world
+    offset = np.array([0.0, 0.0, 0.05])
+    body = RobotBody("rod", frame, Capsule(0.02, 0.2), offset)
+    centre = home.position_in_world + rotation @ offset
+    across = rotation @ Rotation.from_rotvec([np.pi / 2, 0.0, 0.0]).as_matrix()
+    distances = []
+    for shift in (0.0, 1e-6):
+        bar = Obstacle("bar", Capsule(0.02, 0.3), centre + shift * rotation[:, 0], across)
+        collision = CollisionModel(model, [body], [bar], smoothing=1e-3)
+        state = dynamics.compute(arm6.home_q, np.zeros(6), collision.frames())
+        (pair,) = collision.evaluate(state)
+        distances.append(pair.distance)
+        assert abs(abs(rotation[:, 0] @ pair.normal_in_world) - 1.0) < 1e-6  # ⊥ both axes
+    assert -0.04 - 1e-3 * 2 * np.log(2) <= distances[0] <= -0.04
+    assert abs(distances[1] - distances[0]) < 1e-6

@@ -324,3 +324,38 @@ def test_motion_axes_are_pinocchios(tmp_path):
     data = model.joints[2].createData()
     model.joints[2].calc(data, pin.neutral(model))
     np.testing.assert_allclose(np.asarray(data.S).ravel()[3:], [0.0, 0.0, 1.0], atol=1e-15)
+
+
+def test_a_light_link_under_a_heavy_fixed_one_keeps_its_mass(tmp_path):
+    """A link's own mass is its joint's inertia less the links fixed to it: a 10 g link carrying
+    a fixed 20 kg one keeps its 10 g (round-off of the subtraction is 1e-16 of 20 kg)."""
+    path = tmp_path / "light.urdf"
+    path.write_text(
+        _one_link(_inertial(mass="0.01", ixx="1e-6", iyy="1e-6", izz="1e-6")).replace(
+            "</robot>",
+            "<link name='weight'>" + _inertial(mass="20", ixx="0.2", iyy="0.2", izz="0.2")
+            + "</link><joint name='w' type='fixed'><parent link='arm'/><child link='weight'/>"
+            "<origin xyz='0.3 0 0'/></joint></robot>",
+        )
+    )  # fmt: skip
+    rigid = robot_model(path)
+    assert rigid.link("arm").mass == pytest.approx(0.01, rel=1e-9)
+    assert rigid.link("arm").has_inertia and rigid.link("weight").mass == 20.0
+
+
+def test_reading_from_threads_leaves_the_standard_error_alone(tmp_path):
+    """The C++ diagnostics are captured on the process's file descriptor 2, one read at a time."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    before = os.fstat(2)
+    paths = []
+    for k in range(24):
+        path = tmp_path / f"r{k}.urdf"
+        path.write_text(_one_link(_inertial(mass=str(1 + k))))
+        paths.append(path)
+    with ThreadPoolExecutor(4) as pool:
+        masses = list(pool.map(lambda p: robot_model(p).link("arm").mass, paths))
+    assert masses == [1.0 + k for k in range(24)]
+    after = os.fstat(2)
+    assert (after.st_ino, after.st_dev) == (before.st_ino, before.st_dev)

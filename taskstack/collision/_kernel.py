@@ -273,6 +273,11 @@ def _pinv_form(M: np.ndarray, b: np.ndarray) -> float:
 #: Newton iterations of the smoothed pair's normal, at most, and the tangential gap at which it
 #: stops, m (the distance is then exact to its square over the curvature: far below 1e-15 m).
 NEWTON_ITERATIONS, NEWTON_TOLERANCE = 60, 1e-14
+#: A normal whose tangential gap is below this, m, with φ's Hessian negative definite there, is
+#: taken; else the pair is started again from other normals (:func:`_candidate`), the best kept.
+NEWTON_ACCEPT = 1e-9
+#: Starting normals of that second try (:func:`_candidate`).
+CANDIDATES = 14
 #: Softmax exponents below this (relative to the largest) are left out: exp(−38) = 3e-17.
 NEGLIGIBLE = -38.0
 
@@ -399,7 +404,7 @@ def _solve2(M: np.ndarray, b0: float, b1: float) -> tuple[float, float, bool]:
     """M⁻¹ b for a symmetric 2 × 2 M; False (and zeros) unless M is positive definite."""
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     scale = max(abs(M[0, 0]), abs(M[1, 1]), 1e-300)
-    if M[0, 0] <= 0.0 or det <= 1e-12 * scale * scale:
+    if not (M[0, 0] > 0.0 and det > 1e-12 * scale * scale):  # NaN: not definite
         return 0.0, 0.0, False
     return (M[1, 1] * b0 - M[0, 1] * b1) / det, (M[0, 0] * b1 - M[1, 0] * b0) / det, True
 
@@ -477,8 +482,10 @@ def smoothed_pairs(
     jac, rates, out_drift = np.zeros((k, dof)), np.empty(k), np.empty(k)
     within = np.zeros(k, dtype=np.bool_)
     a, b, KA, KB = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
-    ta, tb, TKA, TKB = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
-    n, trial, basis = np.empty(3), np.empty(3), np.empty((3, 2))
+    n, basis = np.empty(3), np.empty((3, 2))
+    work = (np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3)))
+    other_n, other_a, other_b = np.empty(3), np.empty(3), np.empty(3)
+    other_KA, other_KB = np.empty((3, 3)), np.empty((3, 3))
     for i in range(k):
         for c in range(3):
             n[c] = normal[i, c]
@@ -486,47 +493,29 @@ def smoothed_pairs(
             i, n, vertices, vertex_start, vertex_count, radius, shape_origin, shape_rotation, eps,
             weights, a, b, KA, KB,
         )  # fmt: skip
-        if phi > cutoff:
+        if not phi <= cutoff:  # farther (or not a number: the exact pair's distance is logged)
             continue
         within[i] = True
-        for _ in range(NEWTON_ITERATIONS):
-            _tangents(n, basis)
-            g0 = g1 = 0.0  # Tᵀ(b − a): the tangential gap, the gradient of φ on the sphere
-            for c in range(3):
-                g0 += basis[c, 0] * (b[c] - a[c])
-                g1 += basis[c, 1] * (b[c] - a[c])
-            if np.sqrt(g0 * g0 + g1 * g1) < NEWTON_TOLERANCE:
-                break
-            M = _tangent_form(basis, KA) + _tangent_form(basis, KB)
-            M[0, 0] += phi
-            M[1, 1] += phi
-            s0, s1, definite = _solve2(M, g0, g1)
-            if not definite:  # a gradient step the size of the gap over the largest radius
-                scale = max(M[0, 0], M[1, 1], abs(phi), 1e-6)
-                s0, s1 = g0 / scale, g1 / scale
-            step = 1.0
-            accepted = False
-            while step > 1e-12:
-                for c in range(3):
-                    trial[c] = n[c] + step * (basis[c, 0] * s0 + basis[c, 1] * s1)
-                length = np.sqrt(trial[0] ** 2 + trial[1] ** 2 + trial[2] ** 2)
-                for c in range(3):
-                    trial[c] /= length
+        phi, good = _newton(
+            i, n, phi, a, b, KA, KB, vertices, vertex_start, vertex_count, radius, shape_origin,
+            shape_rotation, eps, weights, work,
+        )  # fmt: skip
+        if not good:  # a saddle (coal gave no normal: cores that meet) or no convergence
+            for candidate in range(CANDIDATES):
+                _candidate(i, candidate, shape_rotation, other_n)
                 value = _smoothed_distance(
-                    i, trial, vertices, vertex_start, vertex_count, radius, shape_origin,
-                    shape_rotation, eps, weights, ta, tb, TKA, TKB,
+                    i, other_n, vertices, vertex_start, vertex_count, radius, shape_origin,
+                    shape_rotation, eps, weights, other_a, other_b, other_KA, other_KB,
                 )  # fmt: skip
-                if value >= phi - 1e-15 * (1.0 + abs(phi)):
-                    accepted = True
-                    break
-                step *= 0.5
-            if not accepted:
-                break
-            phi = value
-            for c in range(3):
-                n[c], a[c], b[c] = trial[c], ta[c], tb[c]
-                for r in range(3):
-                    KA[c, r], KB[c, r] = TKA[c, r], TKB[c, r]
+                value, fine = _newton(
+                    i, other_n, value, other_a, other_b, other_KA, other_KB, vertices,
+                    vertex_start, vertex_count, radius, shape_origin, shape_rotation, eps,
+                    weights, work,
+                )  # fmt: skip
+                if fine and (not good or value > phi):
+                    phi, good = value, True
+                    n[:], a[:], b[:] = other_n, other_a, other_b
+                    KA[:, :], KB[:, :] = other_KA, other_KB
         distance[i] = phi
         for c in range(3):
             out_n[i, c], out_a[i, c], out_b[i, c] = n[c], a[c], b[c]
@@ -561,6 +550,107 @@ def smoothed_pairs(
         rates[i] = rate
         out_drift[i] = drift
     return within, distance, out_a, out_b, out_n, jac, rates, out_drift
+
+
+@numba.njit(cache=True, nogil=True)
+def _newton(
+    i: int,
+    n: np.ndarray,
+    phi: float,
+    a: np.ndarray,
+    b: np.ndarray,
+    KA: np.ndarray,
+    KB: np.ndarray,
+    vertices: np.ndarray,
+    vertex_start: np.ndarray,
+    vertex_count: np.ndarray,
+    radius: np.ndarray,
+    shape_origin: np.ndarray,
+    shape_rotation: np.ndarray,
+    eps: float,
+    weights: np.ndarray,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[float, bool]:
+    """Newton's method for the normal of pair i from ``n`` (φ(n) = ``phi``, its support points
+    and tensors in ``a``, ``b``, ``KA``, ``KB``; all updated in place): the step halved until φ
+    does not decrease. Returns φ and whether n is a maximum (gradient below NEWTON_ACCEPT, the
+    Hessian negative definite)."""
+    trial, ta, tb, TKA, TKB = work
+    basis = np.empty((3, 2))
+    for _ in range(NEWTON_ITERATIONS):
+        _tangents(n, basis)
+        g0 = g1 = 0.0  # Tᵀ(b − a): the tangential gap, the gradient of φ on the sphere
+        for c in range(3):
+            g0 += basis[c, 0] * (b[c] - a[c])
+            g1 += basis[c, 1] * (b[c] - a[c])
+        if np.sqrt(g0 * g0 + g1 * g1) < NEWTON_TOLERANCE:
+            break
+        M = _tangent_form(basis, KA) + _tangent_form(basis, KB)
+        M[0, 0] += phi
+        M[1, 1] += phi
+        s0, s1, definite = _solve2(M, g0, g1)
+        if not definite:  # a gradient step the size of the gap over the largest radius
+            scale = max(M[0, 0], M[1, 1], abs(phi), 1e-6)
+            s0, s1 = g0 / scale, g1 / scale
+        step = 1.0
+        accepted = False
+        value = phi
+        while step > 1e-12:
+            for c in range(3):
+                trial[c] = n[c] + step * (basis[c, 0] * s0 + basis[c, 1] * s1)
+            length = np.sqrt(trial[0] ** 2 + trial[1] ** 2 + trial[2] ** 2)
+            for c in range(3):
+                trial[c] /= length
+            value = _smoothed_distance(
+                i, trial, vertices, vertex_start, vertex_count, radius, shape_origin,
+                shape_rotation, eps, weights, ta, tb, TKA, TKB,
+            )  # fmt: skip
+            if value >= phi - 1e-15 * (1.0 + abs(phi)):
+                accepted = True
+                break
+            step *= 0.5
+        if not accepted:
+            break
+        phi = value
+        for c in range(3):
+            n[c], a[c], b[c] = trial[c], ta[c], tb[c]
+            for r in range(3):
+                KA[c, r], KB[c, r] = TKA[c, r], TKB[c, r]
+    _tangents(n, basis)  # where it stopped: the gap, and whether φ is a maximum there
+    g0 = g1 = 0.0
+    for c in range(3):
+        g0 += basis[c, 0] * (b[c] - a[c])
+        g1 += basis[c, 1] * (b[c] - a[c])
+    M = _tangent_form(basis, KA) + _tangent_form(basis, KB)
+    M[0, 0] += phi
+    M[1, 1] += phi
+    _, _, definite = _solve2(M, 0.0, 0.0)
+    return phi, bool(definite and np.sqrt(g0 * g0 + g1 * g1) < NEWTON_ACCEPT)
+
+
+@numba.njit(cache=True, nogil=True)
+def _candidate(i: int, k: int, shape_rotation: np.ndarray, out: np.ndarray) -> None:
+    """Starting normal k of pair i into ``out``: ± each axis of either shape (k < 12), then ± the
+    cross product of their z axes (a capsule's axis: where two cores cross, the normal is it)."""
+    if k < 12:
+        side, axis, sign = k // 6, (k % 6) // 2, 1.0 if k % 2 == 0 else -1.0
+        for c in range(3):
+            out[c] = sign * shape_rotation[i, side, c, axis]
+        return
+    za, zb = shape_rotation[i, 0, :, 2], shape_rotation[i, 1, :, 2]
+    cx = za[1] * zb[2] - za[2] * zb[1]
+    cy = za[2] * zb[0] - za[0] * zb[2]
+    cz = za[0] * zb[1] - za[1] * zb[0]
+    length = np.sqrt(cx * cx + cy * cy + cz * cz)
+    if length < 1e-9:  # parallel axes: the first shape's x, ⊥ them
+        cx, cy, cz = (
+            shape_rotation[i, 0, 0, 0],
+            shape_rotation[i, 0, 1, 0],
+            shape_rotation[i, 0, 2, 0],
+        )
+        length = 1.0
+    sign = 1.0 if k == 12 else -1.0
+    out[0], out[1], out[2] = sign * cx / length, sign * cy / length, sign * cz / length
 
 
 @numba.njit(cache=True, nogil=True)

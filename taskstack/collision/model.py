@@ -22,6 +22,7 @@ would cost 35 µs).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -37,7 +38,7 @@ from taskstack.collision.shapes import COPLANAR_ANGLE, FEATURE_TOLERANCE, HULL_F
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError, UnknownFrameError, ValueRangeError
 
-__all__ = ["CollisionModel", "FarPair"]
+__all__ = ["CollisionModel", "FarPair", "smoothing_length"]
 
 #: EPA tolerance (penetration depth) of coal's requests, m, and its iteration bound. coal's 1e-6
 #: default puts the witness on the wrong feature often enough to make drifts wrong by m/s²
@@ -47,6 +48,21 @@ EPA_TOLERANCE, EPA_MAX_ITERATIONS = 1e-9, 256
 GJK_TOLERANCE = 1e-10
 #: Default smoothing length ε of the pairs whose witnesses can jump (no sphere in them), m.
 SMOOTHING = 1e-3
+#: The smallest ε taken, m (below it the softmax's exponents lose the digits Newton needs).
+MIN_SMOOTHING = 1e-5
+
+
+def smoothing_length(value: object) -> float:
+    """``value`` as a smoothing length ε, m: 0 (exact distances) or at least MIN_SMOOTHING;
+    ValueRangeError naming what was given otherwise."""
+    valid = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    length = float(value) if valid else math.nan  # type: ignore[arg-type]
+    if not (length == 0.0 or MIN_SMOOTHING <= length < math.inf):
+        raise ValueRangeError(
+            f"smoothing must be 0 (exact distances) or a length of at least {MIN_SMOOTHING:g} m, "
+            f"got {value!r}"
+        )
+    return length
 
 
 class FarPair(NamedTuple):
@@ -99,10 +115,7 @@ class CollisionModel:
         ignore_pairs: Iterable[tuple[str, str]] = (),
         smoothing: float = SMOOTHING,
     ) -> None:
-        smoothing = float(smoothing) if isinstance(smoothing, int | float) else math.nan
-        if not (math.isfinite(smoothing) and smoothing >= 0.0):
-            raise ValueRangeError(f"smoothing must be a length ≥ 0, m, got {smoothing!r}")
-        self.smoothing = smoothing
+        self.smoothing = smoothing_length(smoothing)
         self.bodies = tuple(bodies)
         self.obstacles = tuple(obstacles)
         for body in self.bodies:

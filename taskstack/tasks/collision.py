@@ -44,6 +44,7 @@ from taskstack.collision import (
     RobotGeometry,
     Sphere,
 )
+from taskstack.collision.model import smoothing_length
 from taskstack.dynamics import DynamicsState, ModelInfo, read_only
 from taskstack.errors import TaskError, ValueRangeError
 from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
@@ -128,7 +129,7 @@ class CollisionAvoidance(TaskGroup):
                     f"beyond it are skipped, so it must hold every pair with h > 0), got {margin}"
                 )
         self.margin = margin
-        self.smoothing = as_positive("smoothing (m)", smoothing, allow_zero=True)
+        self.smoothing = smoothing_length(smoothing)
         self._collision: CollisionModel | None = None
 
     @classmethod
