@@ -90,6 +90,10 @@ class TaskError(TaskstackError, ValueError):
     """A task was defined or used wrongly (bad gain, target of the wrong shape, not bound, ...)."""
 
 
+class ConformanceError(TaskstackError, AssertionError):
+    """A plugin's task, robot or simulator fails a check of :mod:`taskstack.testing`."""
+
+
 class EmptyStackWarning(UserWarning):
     """A tick with no active task: the torque is 0, gravity is not compensated."""
 

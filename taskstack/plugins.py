@@ -25,7 +25,7 @@ from __future__ import annotations
 import functools
 import importlib.metadata
 import os
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
@@ -64,9 +64,12 @@ class Entry:
 class Catalog(Mapping[str, Entry]):
     """Registered items of one kind, by name. Read like a mapping; plugins call :meth:`add`."""
 
-    def __init__(self, kind: str, hint: str = "") -> None:
+    def __init__(
+        self, kind: str, hint: str = "", check: Callable[[str, object], str] | None = None
+    ) -> None:
         self.kind = kind
         self._hint = hint
+        self._check = check  # what is wrong with an object, "" if nothing
         self._entries: dict[str, Entry] = {}
         self._plugin = "<direct>"
 
@@ -78,6 +81,11 @@ class Catalog(Mapping[str, Entry]):
             raise RegistryError(
                 f"{self.kind} {name!r} registered twice: by plugin {self._entries[name].plugin!r} "
                 f"and by plugin {self._plugin!r}"
+            )
+        problem = self._check(name, obj) if self._check is not None else ""
+        if problem:
+            raise RegistryError(
+                f"plugin {self._plugin!r} registers {self.kind} {name!r}: {problem}"
             )
         self._entries[name] = Entry(name, obj, description, self._plugin)
 
@@ -115,7 +123,7 @@ class Registry:
     """Everything the plugins registered, by kind."""
 
     def __init__(self) -> None:
-        self.tasks = Catalog("task")
+        self.tasks = Catalog("task", check=_task_problem)
         self.robots = Catalog("robot")
         self.dynamics = Catalog("dynamics backend")
         self.simulators = Catalog(
@@ -161,6 +169,24 @@ class HookSpecs:
         """Add scenarios: ``registry.scenarios.add(name, Scenario(...), description)``."""
 
 
+def _task_problem(name: str, obj: object) -> str:
+    """What is wrong with a class registered as a task ("" if nothing)."""
+    from taskstack.tasks import TaskBase
+
+    if not (isinstance(obj, type) and issubclass(obj, TaskBase)):
+        return (
+            f"{obj!r} is not a task class; register a subclass of taskstack.tasks.Task (one "
+            "block) or TaskGroup (several), the class itself, not an instance"
+        )
+    if obj.example.__func__ is TaskBase.example.__func__:  # type: ignore[attr-defined]
+        return (
+            f"{obj.__name__} defines no example(model), which the conformance kit checks it "
+            "through; add\n    @classmethod\n    def example(cls, model):\n"
+            "        return cls(...)  # valid for the robot model, its target held at the first tick"
+        )
+    return ""
+
+
 def build_registry(
     plugins: Iterable[ModuleType | object] = (), *, entry_points: bool = True
 ) -> Registry:
@@ -174,11 +200,11 @@ def build_registry(
     infos: list[PluginInfo] = []
     if entry_points:
         for info, module in _entry_point_plugins():
-            manager.register(module, name=info.name)
+            _register(manager, module, info.name)
             infos.append(info)
     for plugin in plugins:
         name = getattr(plugin, "__name__", None) or type(plugin).__name__
-        manager.register(plugin, name=name)
+        _register(manager, plugin, name)
         infos.append(PluginInfo(name, name, "<direct>", ""))
     try:
         manager.check_pending()
@@ -195,6 +221,19 @@ def build_registry(
         catalog._plugin = "<direct>"
     registry.plugins = tuple(infos)
     return registry
+
+
+def _register(manager: pluggy.PluginManager, plugin: object, name: str) -> None:
+    """Register one plugin; a hook implementation with the wrong arguments is named."""
+    try:
+        manager.register(plugin, name=name)
+    except pluggy.PluginValidationError as exc:
+        hooks = ", ".join(f"{h}(registry)" for h in dir(HookSpecs) if h.startswith("taskstack_"))
+        told = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise RegistryError(
+            f"plugin {name!r}: {told}. Every taskstack hook takes one argument, named registry: "
+            f"{hooks}"
+        ) from None
 
 
 @functools.cache

@@ -198,7 +198,9 @@ def test_fast_engine_equals_reference_through_every_scenario(name):
             transitions += record.engine.subsets_evaluated > 1
         state = sim.step(record.tau)
     assert compared > 100 and worst <= 1e-9, (name, worst)
-    if name not in ("pose_step", "paper_6_1_potential_field"):  # nothing in transition
+    distribution = {p.name: p.distribution for p in registry().plugins}
+    own = distribution[registry().scenarios[name].plugin] == "taskstack"  # not a plugin's
+    if own and name not in ("pose_step", "paper_6_1_potential_field"):  # nothing in transition
         assert transitions > 0, f"{name}: no tick in transition was compared"
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from taskstack.errors import RegistryError, UnknownNameError
 from taskstack.plugins import DISABLE_ENV, build_registry, hookimpl, registry
-from taskstack.tasks import JointPosture
+from taskstack.tasks import JointPosture, TaskBase
 
 
 def test_builtins_come_through_the_entry_point_group():
@@ -86,3 +86,33 @@ def test_disable_environment_variable(monkeypatch):
     assert "arm6" not in reg.robots and "pose" in reg.tasks
     monkeypatch.setenv(DISABLE_ENV, "*")  # only plugins of other distributions are blocked
     assert "arm6" in build_registry().robots
+
+
+def test_common_plugin_mistakes_are_named():
+    """A hook with the wrong argument, a task class without example(), an instance registered
+    instead of its class: each names the plugin, the class and the fix."""
+
+    def wrong_argument(reg):
+        pass
+
+    with pytest.raises(RegistryError, match=r"plugin 'thirdparty'.*one argument, named registry"):
+        build_registry([_plugin(taskstack_register_tasks=wrong_argument)])
+
+    class NoExample(JointPosture):
+        example = TaskBase.example  # TaskBase's own: "define one"
+
+    def register_no_example(registry):
+        registry.tasks.add("no_example", NoExample)
+
+    with pytest.raises(
+        RegistryError,
+        match=r"(?s)plugin 'thirdparty' registers task 'no_example': NoExample defines no "
+        r"example\(model\).*def example\(cls, model\)",
+    ):
+        build_registry([_plugin(taskstack_register_tasks=register_no_example)])
+
+    def register_instance(registry):
+        registry.tasks.add("posture_instance", JointPosture())
+
+    with pytest.raises(RegistryError, match=r"is not a task class.*the class itself"):
+        build_registry([_plugin(taskstack_register_tasks=register_instance)])

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import random_state
 
-from taskstack import Controller, JointPosture, Level, Pose, Stack
+from taskstack import Controller, JointPosture, Level, Pose, Position, Stack
 from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
 from taskstack.plugins import registry
 from taskstack.scenarios import run_scenario
@@ -153,9 +153,9 @@ def test_validation(setup, simulator):
     with pytest.raises(ShapeError, match=rf"q must have shape \({n},\)"):
         sim.reset(np.zeros(n - 1))
     with pytest.raises(ShapeError, match=rf"dq must have shape \({n},\)"):
-        sim.reset(np.zeros(n), np.zeros(2))
+        sim.reset(np.zeros(n), np.zeros(n + 2))
     with pytest.raises(ShapeError, match=rf"dq must have shape \({n},\)"):
-        sim.dynamics_terms(np.zeros(n), np.zeros(3))
+        sim.dynamics_terms(np.zeros(n), np.zeros(n + 2))
     with pytest.raises(ValueRangeError, match="dt must be > 0"):
         registry().simulators.get_obj(simulator)(description, dt=0.0)
 
@@ -172,9 +172,13 @@ def test_commanded_task_acceleration_is_achieved(setup):
     where the default filter would rightly not give f*: it is off here.)"""
     description, sim, dynamics = setup
     frame = description.tool_frame
-    pose = Pose(
-        frame, position=[0.3, 0.1, 0.5], rotation=np.eye(3), kp=50.0, kv=5.0, singular=False
-    )
+    if dynamics.model.nv >= 6:
+        pose = Pose(
+            frame, position=[0.3, 0.1, 0.5], rotation=np.eye(3), kp=50.0, kv=5.0, singular=False
+        )
+    else:  # an arm with fewer joints: its position only (a pose is not feasible)
+        pose = Position(frame, [0.3, 0.1, 0.5], kp=50.0, kv=5.0, singular=False)
+    rows = slice(0, 6 if dynamics.model.nv >= 6 else 3)  # [linear; angular] or linear
     controller = Controller(description, Stack([Level([pose]), Level([JointPosture()])]))
     rng = np.random.default_rng(3)
     fid = dynamics.model.frame_id(frame)
@@ -187,12 +191,12 @@ def test_commanded_task_acceleration_is_achieved(setup):
         commanded = pose.evaluate(dynamics.compute(state.q, state.dq, (fid,)), 0.0).command
         after = sim.step(record.tau)
         ddq = (after.dq - state.dq) / DT  # the simulator's joint acceleration over the step
-        measured = kinematics.jacobian_in_world @ ddq + kinematics.drift_in_world
+        measured = kinematics.jacobian_in_world[rows] @ ddq + kinematics.drift_in_world[rows]
         scale = max(1.0, float(np.abs(commanded).max()))
         assert np.abs(measured - commanded).max() <= 1e-6 * scale
         # and the task-space velocity change over the step, to first order in dt
         after_frame = dynamics.compute(after.q, after.dq, (fid,)).frame(fid)
-        velocity_fd = (after_frame.velocity_in_world - kinematics.velocity_in_world) / DT
+        velocity_fd = (after_frame.velocity_in_world - kinematics.velocity_in_world)[rows] / DT
         assert np.abs(velocity_fd - commanded).max() <= 0.05 * scale
 
 

@@ -194,3 +194,35 @@ def test_base_checks_what_a_subclass_returns(dynamics):
     with pytest.raises(TaskError, match="defines no example"):
         _Broken.example(dynamics.model)
     assert bad_h.error(state, 0.0) is None
+
+
+def test_an_attribute_set_after_the_base_initialiser_is_named():
+    """default_name() reading an attribute __init__ sets after super().__init__(): the error says
+    which and how to fix it (not AttributeError ... Did you mean: 'frames'?)."""
+    from taskstack.errors import TaskError
+    from taskstack.tasks import Task
+
+    class Late(Task):
+        dim = 1
+
+        def __init__(self, frame: str) -> None:
+            super().__init__()
+            self.frame = frame
+
+        def default_name(self) -> str:
+            return f"late_{self.frame}"
+
+        def jacobian(self, state):
+            raise NotImplementedError
+
+        def drift(self, state):
+            raise NotImplementedError
+
+        def command(self, state, t):
+            raise NotImplementedError
+
+    with pytest.raises(
+        TaskError, match=r"Late.default_name\(\) reads the attribute 'frame'.*before calling super"
+    ):
+        Late("tool0")
+    assert Late.__init__ is not None and Late.__mro__[1] is Task

@@ -78,23 +78,36 @@ class TaskBase(ABC):
     #: unless built with ``singular=False``.
     handles_singularities: bool = False
     #: The task's coordinates are velocities (x = J q̇, its command an acceleration of them, as for
-    #: joint velocity limits) rather than positions (ẋ = J q̇): the conformance suite checks its
+    #: joint velocity limits) rather than positions (ẋ = J q̇): the conformance kit checks its
     #: Jacobian against finite differences of its error in q̇ instead of q.
     velocity_level: bool = False
 
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):
             raise TaskError(f"task name must be a non-empty string, got {name!r}")
-        self.name = name or self.default_name()
         self._model: ModelInfo | None = None
+        if name is None:
+            try:
+                name = self.default_name()
+            except AttributeError as exc:  # default_name() reads what __init__ sets after us
+                attribute = f" {exc.name!r}" if getattr(exc, "name", None) else ""
+                raise TaskError(
+                    f"{type(self).__name__}.default_name() reads the attribute{attribute}, which "
+                    f"is not set yet: in {type(self).__name__}.__init__, set it before calling "
+                    "super().__init__(), or pass name=... to it"
+                ) from None
+        self.name = name
 
     @classmethod
     def example(cls, model: ModelInfo) -> TaskBase:
-        """A valid instance for ``model``, used by the conformance suite run over every registered
-        task (``tests/test_conformance.py``). A registered task class must override this."""
+        """A valid instance for ``model`` whose target holds at its first tick, through which the
+        conformance kit (:func:`taskstack.testing.check_task`) checks the class. A registered task
+        class must override this."""
         raise TaskError(
             f"task class {cls.__name__} defines no example(model); registered tasks must, so that "
-            "the conformance suite can check them"
+            "the conformance kit (taskstack.testing.check_task) can check them: add\n"
+            "    @classmethod\n    def example(cls, model):\n"
+            "        return cls(...)  # valid for the robot model, its target held at the first tick"
         )
 
     def default_name(self) -> str:
@@ -228,7 +241,7 @@ class Task(TaskBase):
     # -- derived --------------------------------------------------------------------------------
     def evaluate(self, state: DynamicsState, t: float) -> TaskEvaluation:
         """Jacobian, drift, command, compensated command, activation and error at this tick."""
-        label = f"task {self.name!r}"
+        label = f"task {self.name!r} ({type(self).__name__})"
         n = self.model.nv  # TaskError if not bound
         jacobian = self._checked(f"{label} jacobian", self.jacobian(state), (self.dim, n))
         parts = (

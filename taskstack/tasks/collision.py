@@ -137,7 +137,7 @@ class CollisionAvoidance(TaskGroup):
         """A sphere on the last frame, a capsule on a middle one and a convex hull (a skewed
         octahedron) on a frame before it, against a sphere and a capsule obstacle, and the tip
         against the other two as self pairs; every pair is handed to coal at every state (a
-        100 m margin), so that the conformance suite checks every block's J and drift."""
+        100 m margin), so that the conformance kit checks every block's J and drift."""
         names = model.frame_names
         last, middle, early = names[-1], names[len(names) // 2], names[len(names) // 4]
         tilt = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])

@@ -1,0 +1,56 @@
+"""The hooks taskstack calls once, when its registry is built (the ``template`` entry point)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from taskstack.plugins import Registry, hookimpl
+from taskstack.references import MinimumJerk
+from taskstack.robots import RobotDescription
+from taskstack.scenarios import Scenario, ScenarioContext
+from taskstack.stack import Level, Stack
+from taskstack.tasks import JointPosture
+from taskstack_template.task import FrameHeight
+
+#: The robot's URDF, shipped in the package (package-data in pyproject.toml).
+URDF = Path(__file__).parent / "robots" / "template_arm.urdf"
+
+
+@hookimpl
+def taskstack_register_tasks(registry: Registry) -> None:
+    registry.tasks.add("frame_height", FrameHeight, "height of a frame above z = 0, m (template)")
+
+
+@hookimpl
+def taskstack_register_robots(registry: Registry) -> None:
+    robot = RobotDescription(
+        name="template_arm",
+        urdf_path=URDF,
+        tool_frame="tool0",
+        home_q=np.array([0.0, 0.5, 1.0]),  # bent: away from the stretched singularity
+        summary="three-joint arm of the plugin template",
+    )
+    registry.robots.add("template_arm", robot, "3-joint arm (plugin template), tool0")
+
+
+def height_step(context: ScenarioContext) -> Stack:
+    """The tool rises 5 cm in 1 s (minimum jerk) above a joint posture."""
+    z0 = float(context.frame().position_in_world[2])
+    path = MinimumJerk(np.array([z0]), np.array([z0 + 0.05]), duration=1.0, start_time=0.2)
+    return Stack(
+        [
+            Level([FrameHeight(context.robot.tool_frame, path)], name="height"),
+            Level([JointPosture(context.q0)], name="posture"),
+        ]
+    )
+
+
+@hookimpl
+def taskstack_register_scenarios(registry: Registry) -> None:
+    registry.scenarios.add(
+        "template_height",
+        Scenario(height_step, duration=1.6, robot="template_arm", summary="tool rises 5 cm"),
+        "plugin template: the tool rises 5 cm above a joint posture",
+    )
