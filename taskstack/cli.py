@@ -1,4 +1,4 @@
-"""Command line.
+"""Command line: ``taskstack run``, ``taskstack check``, ``taskstack list`` (``taskstack --help``).
 
 taskstack run SCENARIO [--sim mujoco|pybullet|integrator] [--robot NAME|PATH [--tool FRAME]] [--out DIR]
 taskstack check ROBOT [--sim NAME ...] [--states N]
@@ -43,7 +43,17 @@ def _run(args: argparse.Namespace) -> int:
         fixed_joints=args.fix,
         repair_inertia=args.repair_inertia,
     )
-    out = None if args.out is None else args.out / f"{args.scenario}-{robot.name}-{args.sim}"
+    faults = _faults(args)
+    out = None
+    if args.out is not None:
+        changed = [
+            args.dynamics if args.dynamics != "pinocchio" else "",
+            "enforced" if args.enforce_torque_limits else "",
+            "saturated" if args.saturate else "",
+            "faults" if faults is not None else "",
+        ]
+        name = args.name or "-".join([args.scenario, robot.name, args.sim, *filter(None, changed)])
+        out = _fresh_folder(args.out / name, overwrite=args.overwrite)
     result = run_scenario(
         args.scenario,
         simulator=args.sim,
@@ -55,13 +65,42 @@ def _run(args: argparse.Namespace) -> int:
         view=args.view,
         torque_limits="enforce" if args.enforce_torque_limits else "report",
         saturate=args.saturate,
-        faults=_faults(args),
+        faults=faults,
     )
     print(f"scenario {result.scenario} on robot {result.robot}, simulator {result.simulator}")
     print(result.metrics.table())
     for path in result.files:
         print(f"  wrote {path}")
     return 0
+
+
+#: The files a run writes, removed from its folder by --overwrite (nothing else is touched).
+RUN_FILES = ("log.npz", "log.csv", "metrics.json", "*.png", "report.html")
+
+
+def _fresh_folder(folder: Path, *, overwrite: bool) -> Path:
+    """``folder``, or with ``overwrite`` its previous run's files removed; if it holds files and
+    not ``overwrite``, the first ``folder-2``, ``folder-3``, ... that does not (said on stderr)."""
+
+    def used(path: Path) -> bool:
+        return path.is_dir() and any(path.iterdir())
+
+    if overwrite:
+        for pattern in RUN_FILES:
+            for old in folder.glob(pattern):
+                old.unlink()
+        return folder
+    if not used(folder):
+        return folder
+    k = 2
+    while used(folder.with_name(f"{folder.name}-{k}")):
+        k += 1
+    fresh = folder.with_name(f"{folder.name}-{k}")
+    print(
+        f"taskstack: {folder} holds a run; writing to {fresh} (--overwrite replaces it)",
+        file=sys.stderr,
+    )
+    return fresh
 
 
 def _faults(args: argparse.Namespace) -> object:
@@ -108,46 +147,77 @@ def _list(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``taskstack`` command."""
-    parser = argparse.ArgumentParser(prog="taskstack", description="taskstack: " + __doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
-    run = commands.add_parser("run", help="run a scenario in closed loop, write its log and plots")
+    parser = argparse.ArgumentParser(
+        prog="taskstack",
+        description="Torque control of robot arms with a stack of prioritised tasks (IDVA).",
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=_version())
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = commands.add_parser(
+        "run",
+        help="run a scenario in closed loop, write its log and plots",
+        description="Run a scenario in closed loop on a simulator; print its metrics and, with\n"
+        "--out, write its log, metrics and figures.",
+        epilog=RUN_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     run.add_argument("scenario", help="scenario name (see taskstack list)")
-    run.add_argument("--sim", default="mujoco", help="simulator name (default mujoco)")
-    run.add_argument(
+    robot_options = run.add_argument_group("robot")
+    control = run.add_argument_group("controller")
+    simulation = run.add_argument_group("simulation")
+    output = run.add_argument_group("output")
+    simulation.add_argument("--sim", default="mujoco", help="simulator name (default mujoco)")
+    robot_options.add_argument(
         "--robot",
         default=None,
         help="robot name, or the path of a URDF file (default: the scenario's robot)",
     )
-    run.add_argument(
+    robot_options.add_argument(
         "--tool", default=None, help="the robot's tool frame (default: the robot's, or the last)"
     )
-    run.add_argument(
+    robot_options.add_argument(
         "--fix",
         action="append",
         default=[],
         metavar="JOINT",
         help="a joint of a URDF file to make fixed (a gripper finger, a mimic joint); repeat",
     )
-    run.add_argument(
+    robot_options.add_argument(
         "--repair-inertia",
         action="store_true",
         help="repair a URDF file's impossible inertias (reported) instead of refusing it",
     )
-    run.add_argument("--dynamics", default="pinocchio", help="controller dynamics backend")
-    run.add_argument("--duration", type=float, default=None, help="seconds (default: scenario's)")
-    run.add_argument(
-        "--out", type=Path, default=None, help="write log, metrics and plots under this directory"
+    control.add_argument(
+        "--dynamics", default="pinocchio", help="controller dynamics backend (default pinocchio)"
     )
-    run.add_argument(
+    simulation.add_argument(
+        "--duration", type=float, default=None, help="seconds (default: scenario's)"
+    )
+    output.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write log, metrics and plots in a folder under this directory, named "
+        "SCENARIO-ROBOT-SIMULATOR and what else differs from the defaults",
+    )
+    output.add_argument("--name", default=None, help="that folder's name instead")
+    output.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the folder's previous run (default: a new folder NAME-2, NAME-3, ...)",
+    )
+    simulation.add_argument(
         "--view", action="store_true", help="watch live in the viewer (needs a display)"
     )
-    run.add_argument("--quiet", action="store_true", help="no progress line")
-    run.add_argument(
+    output.add_argument("--quiet", action="store_true", help="no progress line")
+    control.add_argument(
         "--enforce-torque-limits",
         action="store_true",
         help="keep the torque within the robot's effort limits, lower priorities giving way first",
     )
-    run.add_argument(
+    simulation.add_argument(
         "--saturate", action="store_true", help="the simulated actuators saturate at those limits"
     )
     faults = run.add_argument_group("faults in the loop (taskstack.faults)")
@@ -182,6 +252,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TaskstackError as exc:
         print(f"taskstack: error: {exc}{_stopped(exc)}", file=sys.stderr)
         return 2
+
+
+EXAMPLES = """examples:
+  taskstack list                                   what is registered (tasks, robots, scenarios)
+  taskstack run ramped_lock --out out              a scenario on MuJoCo, its figures in out/
+  taskstack run pose_step --sim pybullet --robot path/to/arm.urdf --tool tool0
+  taskstack check path/to/arm.urdf                 does every simulator simulate its model?
+
+taskstack COMMAND --help says more about each command."""
+
+RUN_EXAMPLES = """examples:
+  taskstack run ramped_lock --out out
+  taskstack run collision --robot panda --sim pybullet --out out
+  taskstack run pose_step --robot arm.urdf --fix finger_joint --enforce-torque-limits --out out
+  taskstack run self_collision --view                        (needs a display)"""
+
+
+def _version() -> str:
+    """taskstack's version and those of the libraries it runs on (for a bug report)."""
+    import importlib.metadata
+
+    def version(distribution: str) -> str:
+        try:
+            return importlib.metadata.version(distribution)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+
+    libraries = ", ".join(
+        f"{name} {version(name)}" for name in ("pin", "coal", "mujoco", "pybullet", "numpy")
+    )
+    return f"taskstack {version('taskstack')} (Python {sys.version.split()[0]}; {libraries})"
 
 
 def _stopped(exc: BaseException) -> str:

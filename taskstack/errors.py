@@ -6,6 +6,7 @@ without reading the source.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable
 
 
@@ -39,7 +40,13 @@ class UnknownNameError(TaskstackError, KeyError):
     def __init__(self, kind: str, name: str, valid: Iterable[str], hint: str = "") -> None:
         self.kind, self.name, self.valid = kind, name, tuple(valid)
         listed = ", ".join(repr(v) for v in self.valid) or "(none)"
-        message = f"unknown {kind} {name!r}; valid {kind}s: {listed}"
+        close = (
+            difflib.get_close_matches(name, [str(v) for v in self.valid], n=3, cutoff=0.6)
+            if isinstance(name, str)
+            else []
+        )
+        guess = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+        message = f"unknown {kind} {name!r}; valid {kind}s: {listed}{guess}"
         super().__init__(message + (f". {hint}" if hint else ""))
 
     def __str__(self) -> str:  # KeyError would quote the message otherwise
@@ -106,6 +113,11 @@ class VelocityLimitWarning(UserWarning):
 class CollisionGeometryWarning(UserWarning):
     """Collision geometry of the robot's description that did not become a collision body (a
     mesh), named in the message."""
+
+
+class SimulatorWarning(UserWarning):
+    """A simulator's own warning (MuJoCo's "simulation is unstable", ...), passed on: no log file
+    is written in the working directory."""
 
 
 class ModelRepairWarning(UserWarning):

@@ -29,8 +29,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
-import tempfile
-import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -41,6 +39,7 @@ from typing import TypeVar
 import numpy as np
 import pinocchio as pin
 
+from taskstack._fd import captured
 from taskstack.dynamics import ModelInfo
 from taskstack.errors import TaskError, UnknownNameError
 
@@ -50,8 +49,6 @@ __all__ = ["LinkFacts", "RobotModel", "robot_model"]
 INERTIA_RTOL = 1e-6
 
 _T = TypeVar("_T")
-#: Held while the standard error is captured (file descriptor 2 belongs to the whole process).
-_STDERR = threading.Lock()
 #: Below this, relative to its joint's whole inertia, a link's own mass or moment is round-off of
 #: the subtraction that gives it (zero).
 ROUND_OFF = 1e-12
@@ -206,20 +203,12 @@ def _quoting_stderr(call: Callable[[], _T]) -> _T:
     ``<inertial>`` it cannot parse it drops, and Pinocchio builds the link without mass),
     written through if neither."""
     failure: BaseException | None = None
-    with _STDERR, tempfile.TemporaryFile() as capture:  # fd 2 is the process's: one at a time
-        if sys.stderr is not None:
-            sys.stderr.flush()
-        saved = os.dup(2)
+    with captured(2) as stderr:
         try:
-            os.dup2(capture.fileno(), 2)
             result = call()
         except (ValueError, RuntimeError) as exc:
             failure = exc
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-        capture.seek(0)
-        text = capture.read().decode("utf-8", errors="replace")
+    text = stderr.text
     lines = [line.strip() for line in text.splitlines() if line.strip().startswith("Error:")]
     if failure is None and not lines:
         if text and sys.stderr is not None:

@@ -139,3 +139,68 @@ def test_check_and_run_fix_joints_and_repair_inertias(capsys):
     xarm6 = str(data / "xarm" / "xarm6_robot.urdf")
     with pytest.warns(UserWarning, match="inertia tensors repaired"):
         assert main(["check", xarm6, "--repair-inertia", "--sim", "mujoco", "--states", "1"]) == 0
+
+
+def test_version_and_help(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("taskstack 0.") and "pin " in out and "mujoco " in out
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    for group in ("robot:", "controller:", "simulation:", "output:", "examples:"):
+        assert group in text, group
+
+
+def test_a_mistyped_name_gets_a_suggestion(capsys):
+    assert main(["run", "ramped_lok", "--sim", "integrator", "--quiet"]) == 2
+    assert "did you mean 'ramped_lock'?" in capsys.readouterr().err
+    assert main(["run", "ramped_lock", "--sim", "mujocco", "--quiet"]) == 2
+    assert "did you mean 'mujoco'?" in capsys.readouterr().err
+
+
+def test_output_folders_name_what_changed_and_are_not_overwritten(tmp_path, capsys):
+    args = ["run", "pose_step", "--sim", "integrator", "--duration", "0.05", "--quiet"]
+    assert main([*args, "--out", str(tmp_path)]) == 0
+    assert main([*args, "--out", str(tmp_path)]) == 0  # the first run's folder is kept
+    assert "writing to" in capsys.readouterr().err
+    first, second = tmp_path / "pose_step-arm6-integrator", tmp_path / "pose_step-arm6-integrator-2"
+    assert (first / "log.npz").is_file() and (second / "log.npz").is_file()
+    stamp = (first / "log.npz").stat().st_mtime_ns
+    (first / "notes.txt").write_text("mine")
+    assert main([*args, "--out", str(tmp_path), "--overwrite"]) == 0
+    assert (first / "log.npz").stat().st_mtime_ns != stamp  # replaced
+    assert (first / "notes.txt").read_text() == "mine"  # what taskstack did not write is kept
+    assert (
+        main([*args, "--out", str(tmp_path), "--enforce-torque-limits", "--mass-scale", "1.1"]) == 0
+    )
+    assert (tmp_path / "pose_step-arm6-integrator-enforced-faults" / "metrics.json").is_file()
+    assert main([*args, "--out", str(tmp_path), "--name", "mine"]) == 0
+    assert (tmp_path / "mine" / "metrics.json").is_file()
+
+
+def test_no_simulator_banner_and_no_stray_files(tmp_path):
+    """PyBullet's banner is not printed; MuJoCo writes no MUJOCO_LOG.TXT when a run diverges."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "taskstack.cli", "run", "pose_step", "--sim", "pybullet",
+               "--duration", "0.02", "--quiet"]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "pybullet build time" not in done.stdout + done.stderr
+    assert "argv[0]" not in done.stdout + done.stderr
+    assert done.stdout.startswith("scenario pose_step on robot arm6, simulator pybullet")
+    script = (
+        "import numpy as np, warnings\n"
+        "from taskstack.plugins import registry\nfrom taskstack.robots import load\n"
+        "warnings.simplefilter('ignore')\n"
+        "sim = registry().simulators.get_obj('mujoco')(load('arm6'))\n"
+        "try:\n    sim.step(np.full(6, 1e12))\nexcept Exception as exc:\n    print(type(exc).__name__)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)  # fmt: skip
+    assert "DivergenceError" in done.stdout, done.stderr
+    assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT

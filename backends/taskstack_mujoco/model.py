@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -44,7 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from taskstack._checks import as_positive
-from taskstack.errors import MissingDependencyError, TaskError
+from taskstack.errors import MissingDependencyError, SimulatorWarning, TaskError
 from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
 from taskstack.urdf import resolve_mesh
@@ -87,7 +88,14 @@ def load_mujoco() -> ModuleType:
             f"the MuJoCo backends need mujoco >= {wanted}, found {mujoco.__version__}; "
             f"upgrade with: pip install -U 'mujoco>={wanted}'"
         )
+    if mujoco.get_mju_user_warning() is None:  # else MuJoCo writes MUJOCO_LOG.TXT in the cwd
+        mujoco.set_mju_user_warning(_warn)
     return mujoco
+
+
+def _warn(message: str) -> None:
+    """MuJoCo's warnings as Python warnings (a handler of the user's own is left in place)."""
+    warnings.warn(f"MuJoCo: {message}", SimulatorWarning, stacklevel=2)
 
 
 def mujoco_spec(

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from taskstack._checks import as_array, as_positive
+from taskstack._fd import captured
 from taskstack.errors import DivergenceError, MissingDependencyError, TaskError, TaskstackError
 from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
@@ -67,8 +68,9 @@ _STATE_POSITION, _STATE_VELOCITY = 0, 1  # fields of getJointStates
 
 def _import_pybullet() -> tuple[ModuleType, type]:
     try:
-        import pybullet
-        from pybullet_utils.bullet_client import BulletClient
+        with captured(1), captured(2):  # PyBullet prints its build time
+            import pybullet
+            from pybullet_utils.bullet_client import BulletClient
     except ImportError as exc:
         raise MissingDependencyError(
             f"the pybullet simulator needs PyBullet ({exc}); install it with "
@@ -102,7 +104,8 @@ class PybulletSimulator:
         self._pb = pybullet
         self._name = robot.name
         self._joint_names = rigid.info.joint_names
-        self._client: Any = bullet_client(connection_mode=pybullet.DIRECT)
+        with captured(1), captured(2):  # and argv[0] on connecting
+            self._client: Any = bullet_client(connection_mode=pybullet.DIRECT)
         try:
             self._body = self._load(robot, rigid)
             self._joints, self._dofs = self._map_joints(robot)
