@@ -79,6 +79,7 @@ class TaskRecord(NamedTuple):
     x: np.ndarray | None = None
     x_desired: np.ndarray | None = None
     x_units: tuple[str, ...] = ()
+    kind: str = "tracking"
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class Controller:
         over_velocity = self._over_velocity(too_fast, state.dq, t) if too_fast.any() else ()
         levels: list[Sequence[Block]] = []
         additive: list[tuple[float, TaskEvaluation]] = []
-        evaluated: list[tuple[str, str, float, TaskEvaluation | None]] = []
+        evaluated: list[tuple[str, str, float, TaskEvaluation | None, str]] = []
         moving: list[str] = []
         moving_levels: list[int] = []  # the level index of each
         dropped = 0  # blocks at h = 0: left out here, counted in the engine's diagnostics
@@ -252,10 +253,10 @@ class Controller:
             singular = AUTO_FILTER if scales is not None else level.singular
             for item in row:
                 if item.ramp == 0.0:  # not yet in, or gone: not evaluated (a hold target waits)
-                    evaluated.append((item.task.name, level_name, 0.0, None))
+                    evaluated.append((item.task.name, level_name, 0.0, None, item.task.kind))
                     continue
                 for name, evaluation in item.task.evaluate_parts(state, t):
-                    evaluated.append((name, level_name, item.ramp, evaluation))
+                    evaluated.append((name, level_name, item.ramp, evaluation, item.task.kind))
                     h = evaluation.activation * item.ramp
                     if h == 0.0:
                         dropped += not item.task.additive
@@ -322,9 +323,9 @@ class Controller:
             tau, scale = limited.tau, limited.scale
         acceleration = state.solve_mass(tau)  # A⁻¹ τ
         records = {}
-        for name, level_name, ramp, ev in evaluated:
+        for name, level_name, ramp, ev, kind in evaluated:
             if ev is None:
-                records[name] = TaskRecord(level_name, 0.0, ramp, None, None)
+                records[name] = TaskRecord(level_name, 0.0, ramp, None, None, kind=kind)
                 continue
             f = ev.compensated_command
             records[name] = TaskRecord(
@@ -336,6 +337,7 @@ class Controller:
                 x=ev.x,
                 x_desired=ev.x_desired,
                 x_units=ev.x_units,
+                kind=kind,
             )
         names = self.torque_limits.joint_names
         return TorqueRecord(
@@ -393,9 +395,11 @@ def _automatic(level: Level) -> bool:
     )
 
 
-def _blame_non_finite(evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None]]) -> None:
+def _blame_non_finite(
+    evaluated: Sequence[tuple[str, str, float, TaskEvaluation | None, str]],
+) -> None:
     """Raise NonFiniteError naming the first task whose Jacobian or command is not finite."""
-    for name, _, _, ev in evaluated:
+    for name, _, _, ev, _ in evaluated:
         if ev is None:
             continue
         for what, value in (

@@ -5,7 +5,8 @@ the stack), error (target − actual), coordinates x and desired x_d (NaN where 
 
 npz keys: ``time`` (T,), ``q``, ``dq``, ``tau`` (T, n), ``joint_names`` (n,), ``task_names`` (K,),
 ``task_levels`` (K,), and per task ``activation/<task>`` (T,), ``error/<task>``, ``x/<task>``,
-``x_desired/<task>`` (T, m), ``x_units/<task>`` (m,), and per filtered level
+``x_desired/<task>`` (T, m), ``x_units/<task>`` (m,), ``kind/<task>`` (its kind, if not
+"tracking"), and per filtered level
 ``singular_values/<level>``, ``singular_activation/<level>`` (T, d), and the engine's work per tick
 ``engine/subsets`` and ``engine/approximated`` (T,). CSV columns: ``time``, ``q:<joint>``,
 ``dq:<joint>``, ``tau:<joint>``, ``h:<task>``, ``error:<task>:<i>``, ``x:<task>:<i>``,
@@ -45,6 +46,8 @@ class RunLog:
         error: task name → (T, m) error (target − actual).
         x, x_desired: task name → (T, k) coordinates and their desired values.
         x_units: task name → unit of each coordinate ("m", "rad", ...; empty if unknown).
+        kinds: task name → its task's ``kind`` ("tracking", "position_limit", "velocity_limit",
+            "distance"; what taskstack.metrics reports of it).
         singular_values, singular_activation: level name → (T, d): for each level with a
             SingularFilter, σ_i of its directions (ascending, NaN-padded to the level's rows) and
             their activations h(σ_i) (spec §6).
@@ -67,6 +70,7 @@ class RunLog:
     x: dict[str, np.ndarray] = field(default_factory=dict)
     x_desired: dict[str, np.ndarray] = field(default_factory=dict)
     x_units: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    kinds: dict[str, str] = field(default_factory=dict)
     singular_values: dict[str, np.ndarray] = field(default_factory=dict)
     singular_activation: dict[str, np.ndarray] = field(default_factory=dict)
     subsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
@@ -107,6 +111,8 @@ class RunLog:
                     arrays[f"{kind}/{name}"] = values[name]
             if self.x_units.get(name):
                 arrays[f"x_units/{name}"] = np.array(self.x_units[name], dtype=str)
+            if self.kinds.get(name, "tracking") != "tracking":
+                arrays[f"kind/{name}"] = np.array(self.kinds[name], dtype=str)
         for level, values in self.singular_values.items():
             arrays[f"singular_values/{level}"] = values
             arrays[f"singular_activation/{level}"] = self.singular_activation[level]
@@ -201,6 +207,10 @@ class RunLog:
                 for n in names
                 if f"x_units/{n}" in data.files
             },
+            kinds={
+                n: str(data[f"kind/{n}"]) if f"kind/{n}" in data.files else "tracking"
+                for n in names
+            },
             singular_values={
                 key.split("/", 1)[1]: data[key]
                 for key in data.files
@@ -292,6 +302,7 @@ class TaskRow(Protocol):
     x: np.ndarray | None
     x_desired: np.ndarray | None
     x_units: tuple[str, ...]
+    kind: str
 
 
 class _Columns:
@@ -350,6 +361,7 @@ class LogRecorder:
         self._ticks = 0
         self._levels: dict[str, str] = {}
         self._units: dict[str, tuple[str, ...]] = {}
+        self._kinds: dict[str, str] = {}
         self._widths: dict[str, int] = {}  # per-task column widths, checked every tick
         self._tasks: list[str] = []
         self._singular: list[str] = []
@@ -392,6 +404,7 @@ class LogRecorder:
                 self._tasks.append(name)
             if task.x_units and name not in self._units:
                 self._units[name] = task.x_units
+            self._kinds.setdefault(name, getattr(task, "kind", "tracking"))
             columns.get(f"activation/{name}")[k] = task.activation
             for kind in _PER_TASK:
                 value = getattr(task, kind)
@@ -447,6 +460,7 @@ class LogRecorder:
                 name: arrays.get(f"activation/{name}", np.full(T, np.nan)) for name in self._tasks
             },
             x_units=dict(self._units),
+            kinds={name: self._kinds.get(name, "tracking") for name in self._tasks},
             singular_values={
                 lv: arrays[f"singular_values/{lv}"]
                 for lv in self._singular

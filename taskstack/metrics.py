@@ -15,21 +15,36 @@ __all__ = ["RunMetrics", "TaskMetrics", "summarize"]
 
 @dataclass(frozen=True)
 class TaskMetrics:
-    """Error figures of one task over the ticks it was fully on (h = 1), in the task's units
-    (norms of the error vector); NaN if it never was. During a transition a task is meant to give
-    way, so its error there is not a tracking failure.
+    """One task (block) over a run.
+
+    Error figures are over the ticks it was fully on (h = 1), in the task's units (norms of the
+    error vector); NaN if it never was. During a transition a task is meant to give way, so its
+    error there is not a tracking failure. A constraint (its task's ``kind`` not "tracking")
+    is judged by how close it came instead.
 
     Attributes:
         rms_error: root mean square of ‖error‖.
         max_error: largest ‖error‖.
         final_error: ‖error‖ at the last tick it was fully on.
-        active_time: time with h > 0, s.
+        active_time: time with h > 0, s (a constraint: time in its buffer).
+        kind: the task's kind (see :attr:`taskstack.tasks.TaskBase.kind`).
+        peak_activation: the largest h.
+        full_time: time at h = 1, s.
+        closest: a "distance" block's smallest distance, m; a limit block's ("position_limit",
+            "velocity_limit") deepest excursion into its buffer, the largest |error| while h > 0
+            (rad, rad/s; h = 1 at the limit itself); NaN for tracking or if never measured.
+        closest_time: when that was, s (NaN if undefined).
     """
 
     rms_error: float
     max_error: float
     final_error: float
     active_time: float
+    kind: str = "tracking"
+    peak_activation: float = 0.0
+    full_time: float = 0.0
+    closest: float = float("nan")
+    closest_time: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -91,13 +106,68 @@ class RunMetrics:
         ]
         for joint, tau in self.max_torque.items():
             lines.append(f"  {joint:<16} {tau:9.3f} {self.joint_limit_margin[joint]:12.4f}")
-        lines.append("task   rms error   max error   final error   active [s]")
-        for name, task in self.tasks.items():
-            lines.append(
-                f"  {name:<22} {task.rms_error:.3e}   {task.max_error:.3e}   "
-                f"{task.final_error:.3e}   {task.active_time:.3f}"
-            )
+        tracking = {n: t for n, t in self.tasks.items() if t.kind == "tracking"}
+        if tracking:
+            width = max(22, *(len(n) for n in tracking))
+            lines.append(f"{'task':<{width + 2}} rms error   max error   final error   active [s]")
+            for name, task in tracking.items():
+                lines.append(
+                    f"  {name:<{width}} {_sci(task.rms_error)}   {_sci(task.max_error)}   "
+                    f"{_sci(task.final_error)}     {task.active_time:.3f}"
+                )
+        lines.extend(self._constraint_lines())
         return "\n".join(lines)
+
+    def _constraint_lines(self) -> list[str]:
+        """Per constraint group (the block names' part before ":"): how close it came, where and
+        when, and its blocks that were ever active."""
+        groups: dict[str, dict[str, TaskMetrics]] = {}
+        for name, task in self.tasks.items():
+            if task.kind != "tracking":
+                groups.setdefault(name.split(":", 1)[0], {})[name] = task
+        lines = []
+        for group, blocks in groups.items():
+            kind = next(iter(blocks.values())).kind
+            unit = UNITS.get(kind, "")
+            distance = kind == "distance"  # the smallest distance; a limit: the deepest excursion
+            sign = 1.0 if distance else -1.0
+            known = {n: t for n, t in blocks.items() if math.isfinite(t.closest)}
+            active = {n: t for n, t in blocks.items() if t.active_time > 0.0}
+            head = f"{group} ({WHAT.get(kind, kind)}): {len(blocks)} blocks, {len(active)} active"
+            if known:
+                name, worst = min(known.items(), key=lambda item: sign * item[1].closest)
+                label = "closest" if distance else "deepest into its buffer"
+                head += (
+                    f"; {label} {worst.closest:.4g} {unit} ({name.split(':', 1)[-1]}, "
+                    f"t = {worst.closest_time:.3f} s)"
+                )
+            lines.append(head)
+            if active:
+                width = max(len(n) for n in active)
+                column = f"{'closest' if distance else 'deepest'} [{unit}]"
+                lines.append(
+                    f"  {'block':<{width}}  {column:>13}  peak h  in buffer [s]  at h = 1 [s]"
+                )
+                for name, task in sorted(active.items(), key=lambda item: sign * item[1].closest):
+                    lines.append(
+                        f"  {name:<{width}}  {task.closest:13.4g}  {task.peak_activation:6.3f}"
+                        f"  {task.active_time:13.3f}  {task.full_time:12.3f}"
+                    )
+        return lines
+
+
+#: The unit of ``closest`` and what a constraint kind keeps, for the summary.
+UNITS = {"distance": "m", "position_limit": "rad", "velocity_limit": "rad/s"}
+WHAT = {
+    "distance": "distances above a safety value",
+    "position_limit": "joints inside their limits",
+    "velocity_limit": "joints below their velocity limits",
+}
+
+
+def _sci(value: float) -> str:
+    """A figure in 3-digit scientific notation, or a dash where there is none."""
+    return f"{value:.3e}" if math.isfinite(value) else f"{'—':>9}"
 
 
 def _finite_or_none(value: object) -> object:
@@ -120,11 +190,18 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         error = log.error.get(name)
         norms = np.array([]) if error is None else np.linalg.norm(error[h == 1.0], axis=1)
         norms = norms[np.isfinite(norms)]
+        kind = log.kinds.get(name, "tracking")
+        closest, when = _closest(log, model, name, kind)
         tasks[name] = TaskMetrics(
             rms_error=float(np.sqrt(np.mean(norms**2))) if norms.size else float("nan"),
             max_error=float(norms.max()) if norms.size else float("nan"),
             final_error=float(norms[-1]) if norms.size else float("nan"),
             active_time=float(np.count_nonzero(h > 0) * period),
+            kind=kind,
+            peak_activation=float(h.max()) if h.size else 0.0,
+            full_time=float(np.count_nonzero(h == 1.0) * period),
+            closest=closest,
+            closest_time=when,
         )
     return RunMetrics(
         duration=float(len(log.time) * period),
@@ -142,3 +219,25 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         velocity_limit_ratio=float(speed.max()) if speed.size else 0.0,
         ticks_over_velocity_limit=int(np.count_nonzero((speed > 1.0).any(axis=1))),
     )
+
+
+def _closest(log: RunLog, model: ModelInfo, name: str, kind: str) -> tuple[float, float]:
+    """How close a constraint block came (see TaskMetrics.closest) and when; NaN, NaN if its kind
+    says nothing (tracking) or it was never measured."""
+    nan = (float("nan"), float("nan"))
+    if kind == "distance":
+        x = log.x.get(name)
+        if x is None or x.shape[1] != 1 or not np.isfinite(x[:, 0]).any():
+            return nan
+        k = int(np.nanargmin(x[:, 0]))
+        return float(x[k, 0]), float(log.time[k])
+    if kind not in ("position_limit", "velocity_limit"):
+        return nan
+    error, h = log.error.get(name), np.nan_to_num(log.activation[name])
+    if error is None:
+        return nan
+    depth = np.where(h > 0.0, np.abs(error).max(axis=1, initial=0.0), np.nan)
+    if not np.isfinite(depth).any():
+        return nan
+    k = int(np.nanargmax(depth))
+    return float(depth[k]), float(log.time[k])

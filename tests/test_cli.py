@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -204,3 +205,16 @@ def test_no_simulator_banner_and_no_stray_files(tmp_path):
                           cwd=tmp_path, timeout=120)  # fmt: skip
     assert "DivergenceError" in done.stdout, done.stderr
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
+
+
+def test_the_collision_summary_prints_its_margin(capsys):
+    """The collision run's summary says how close it came (above the 0.05 m safety distance)
+    and which pair, and leaves pairs that never reached their buffers out of its table."""
+    assert main(["run", "collision", "--sim", "integrator", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    found = re.search(r"collision \(distances above a safety value\): (\d+) blocks, (\d+) active; "
+                      r"closest ([0-9.]+) m \(tool~obstacle", out)  # fmt: skip
+    assert found, out
+    blocks, active, closest = int(found.group(1)), int(found.group(2)), float(found.group(3))
+    assert 0.05 < closest < 0.15 and 0 < active < blocks
+    assert "nan" not in out

@@ -64,3 +64,59 @@ def test_error_figures_count_only_ticks_fully_on_and_json_has_no_nan(dynamics):
     assert ramped.active_time == pytest.approx(4 * 0.002)
     assert np.isnan(metrics.tasks["never"].rms_error)
     assert metrics.as_dict()["tasks"]["never"]["rms_error"] is None
+
+
+def _two_kinds_log(model) -> RunLog:
+    """Four ticks of a collision pair (x a distance) and a joint-limit block (its error the depth
+    into the buffer), 0.5 s apart."""
+    t = np.arange(4) * 0.5
+    n = model.nv
+    joint = model.joint_names[1]
+    return RunLog(
+        time=t,
+        q=np.zeros((4, n)),
+        dq=np.zeros((4, n)),
+        tau=np.zeros((4, n)),
+        joint_names=model.joint_names,
+        levels={"collision:a~b": "top", f"joint_limits:{joint}": "top", "pose": "main"},
+        activation={
+            "collision:a~b": np.array([0.0, 0.4, 1.0, 0.2]),
+            f"joint_limits:{joint}": np.array([0.0, 0.3, 0.6, 0.0]),
+            "pose": np.ones(4),
+        },
+        error={
+            "collision:a~b": np.array([[0.0], [0.03], [0.06], [0.01]]),
+            f"joint_limits:{joint}": np.array([[0.0], [-0.05], [0.09], [0.2]]),
+            "pose": np.full((4, 3), 1e-3),
+        },
+        x={"collision:a~b": np.array([[0.2], [0.12], [0.04], [0.1]])},
+        kinds={
+            "collision:a~b": "distance",
+            f"joint_limits:{joint}": "position_limit",
+            "pose": "tracking",
+        },
+    )
+
+
+def test_constraints_are_summarised_by_how_close_they_came(dynamics, tmp_path):
+    """A distance block: its smallest distance and when; a limit block: its deepest excursion
+    into the buffer while active (not after it left); both their peak h and times; the summary
+    prints them; the kinds survive log.npz."""
+    model = dynamics.model
+    log = _two_kinds_log(model)
+    metrics = summarize(log, model)
+    pair = metrics.tasks["collision:a~b"]
+    assert (pair.closest, pair.closest_time, pair.peak_activation) == (0.04, 1.0, 1.0)
+    assert pair.active_time == 1.5 and pair.full_time == 0.5
+    joint = model.joint_names[1]
+    limit = metrics.tasks[f"joint_limits:{joint}"]
+    assert (limit.closest, limit.closest_time, limit.peak_activation) == (0.09, 1.0, 0.6)
+    assert np.isnan(metrics.tasks["pose"].closest)
+    table = metrics.table()
+    assert (
+        "collision (distances above a safety value): 1 blocks, 1 active; closest 0.04 m (a~b"
+        in table
+    )
+    assert f"deepest into its buffer 0.09 rad ({joint}, t = 1.000 s)" in table
+    loaded = RunLog.load(log.save_npz(tmp_path / "log.npz"))
+    assert loaded.kinds == log.kinds

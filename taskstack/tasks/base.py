@@ -81,6 +81,11 @@ class TaskBase(ABC):
     #: joint velocity limits) rather than positions (ẋ = J q̇): the conformance kit checks its
     #: Jacobian against finite differences of its error in q̇ instead of q.
     velocity_level: bool = False
+    #: What the run's summary reports of the task's blocks (taskstack.metrics): "tracking" (error
+    #: figures over the ticks at h = 1), "position_limit" or "velocity_limit" (closest approach to
+    #: the limit of the joint named after the block's ":"), "distance" (x a distance kept above a
+    #: safety value: the smallest). Each also gets its peak activation and time active.
+    kind: str = "tracking"
 
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):

@@ -157,6 +157,8 @@ class CollisionAvoidance(TaskGroup):
         self_pairs = [("tip", "arm"), ("tip", "link")] if early != last else [("tip", "arm")]
         return cls(bodies, obstacles, self_pairs=self_pairs, margin=100.0)
 
+    kind = "distance"
+
     def default_name(self) -> str:
         return "collision"
 

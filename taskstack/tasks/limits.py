@@ -67,6 +67,8 @@ class JointLimits(TaskGroup):
     def example(cls, model: ModelInfo) -> TaskBase:
         return cls()
 
+    kind = "position_limit"
+
     def default_name(self) -> str:
         return "joint_limits"
 
@@ -137,6 +139,7 @@ class JointVelocityLimits(TaskGroup):
     """
 
     velocity_level = True
+    kind = "velocity_limit"
 
     def __init__(
         self,
