@@ -43,3 +43,42 @@ def test_plot_run_one_joint_one_task(tmp_path):
         t, t[:, None], t[:, None], t[:, None], joint_names=("j",), activation={"a": np.ones(20)}
     )
     assert [p.name for p in plot_run(log, model, tmp_path)] == ["joints.png", "torques.png"]
+
+
+def test_constraint_groups_and_the_report(tmp_path, dynamics):
+    """Constraint blocks (a collision group of 12 pairs, 2 ever active; a joint-limit block)
+    get their own activation panels and a panel of what they guard; report.html shows the
+    summary and links every figure."""
+    from taskstack.metrics import summarize
+    from taskstack.plots import write_report
+
+    model = dynamics.model
+    t = np.linspace(0.0, 1.0, 60)
+    q = np.outer(np.sin(t), np.ones(6))
+    joint = model.joint_names[0]
+    pairs = [f"collision:link{k}~table" for k in range(12)]
+    activation = {name: np.zeros(60) for name in pairs}
+    activation[pairs[3]] = np.clip(np.sin(3 * t), 0, 1)
+    activation[pairs[7]] = 0.5 * np.clip(np.sin(3 * t), 0, 1)
+    activation[f"joint_limits:{joint}"] = np.clip(t - 0.5, 0, 1)
+    activation["pose"] = np.ones(60)
+    log = RunLog(
+        t, q, q, 10 * q,
+        joint_names=model.joint_names,
+        levels=dict.fromkeys(activation, "top"),
+        activation=activation,
+        error={f"joint_limits:{joint}": np.c_[0.1 * t]},
+        x={name: np.c_[0.2 - 0.1 * activation[name]] for name in pairs}
+        | {f"joint_limits:{joint}": q[:, :1], "pose": q[:, :3]},
+        x_desired={name: np.full((60, 1), 0.15) for name in pairs}
+        | {f"joint_limits:{joint}": np.full((60, 1), 0.4)},
+        x_units={name: ("m",) for name in pairs} | {"pose": ("m",) * 3},
+        kinds=dict.fromkeys(pairs, "distance") | {f"joint_limits:{joint}": "position_limit"},
+    )  # fmt: skip
+    figures = plot_run(log, model, tmp_path, title="run")
+    assert [p.name for p in figures] == ["joints.png", "tasks.png", "torques.png"]
+    summary = summarize(log, model).table()
+    report = write_report(tmp_path, "run", summary, figures)
+    text = report.read_text()
+    assert all(f'src="{p.name}"' in text for p in figures)
+    assert "collision (distances above a safety value): 12 blocks, 2 active" in text

@@ -42,6 +42,7 @@ def test_pose_step_converges_and_writes_files(tmp_path):
         "tasks.png",
         "torques.png",
         "singular.png",  # the pose level is filtered by default; nothing fades here
+        "report.html",  # the summary and every figure on one page
     }
     assert np.all(
         result.log.singular_activation["main"][np.isfinite(result.log.singular_values["main"])]

@@ -188,10 +188,12 @@ def run_scenario(
     if folder is not None:
         files = _write_outputs(folder, log, controller, summary, metrics)
         if plots:
-            from taskstack.plots import plot_run
+            from taskstack.plots import plot_run, write_report
 
             title = f"{name} — {description.name} on {simulator}"
-            files.extend(plot_run(log, controller.model, folder, title=title))
+            figures = plot_run(log, controller.model, folder, title=title)
+            files.extend(figures)
+            files.append(write_report(folder, title, metrics.table(), figures))
     return ScenarioResult(name, description.name, simulator, log, metrics, tuple(files))
 
 
