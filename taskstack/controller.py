@@ -117,7 +117,8 @@ class Controller:
         robot: a RobotDescription or the name of a registered robot.
         stack: the task stack; its tasks are bound (names resolved) here.
         dynamics: name of a registered dynamics backend, or a DynamicsBackend instance.
-        method, rank_rtol: passed to :func:`taskstack.engine.solve`.
+        method: passed to :func:`taskstack.engine.solve`.
+        rank_rtol: passed to :func:`taskstack.engine.solve`.
         max_subsets: the bound on a tick's work (leaves of the engine's branch tree); transitions
             beyond it are combined by the ordered coupling, continuously, and reported in
             ``record.engine.approximated`` (see :mod:`taskstack.engine`).

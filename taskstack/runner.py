@@ -42,7 +42,8 @@ def run(
 
     Args:
         control_period: s, a whole multiple of the simulator's dt (default: dt itself).
-        q0, dq0: initial state (default: the robot's home configuration, at rest).
+        q0: initial configuration, rad (default: the robot's home configuration).
+        dq0: initial joint velocity, rad/s (default: at rest).
         on_tick: called with every TorqueRecord (e.g. to change the stack at a given time).
         progress: called with the fraction done, about every 5 %.
         friction: joint friction subtracted from τ before every simulator step (the log keeps the

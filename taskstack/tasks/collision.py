@@ -71,7 +71,8 @@ class CollisionAvoidance(TaskGroup):
         self_pairs: (body, body) names to keep apart as well (added to a RobotGeometry's).
         ignore_pairs: (body, obstacle) names not to check (a base link standing on a table).
         safety: d_s, m (default 0.05); buffer: β_d, m (default 0.10).
-        kp, kv: gains of the push to the buffer's outer edge, 1/s², 1/s (default 400, 40).
+        kp: position gain of the push to the buffer's outer edge, 1/s² (default 400).
+        kv: its velocity gain, 1/s (default 40).
         margin: pairs farther apart than this, m, get no J_d or drift (h = 0 for
             them); at least ``safety + buffer`` (the default).
         smoothing: ε, m (default 1 mm): pairs of two shapes with flat features (capsules,

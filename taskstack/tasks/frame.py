@@ -140,7 +140,8 @@ class Position(_TrackedFrameTask):
         frame: frame name.
         target: position in world (3,), m; a Reference or callable ``t -> (3,)``; None holds the
             position of the first tick the task is evaluated.
-        kp, kv: PD gains, scalar or (3,), 1/s² and 1/s.
+        kp: position gain, scalar or (3,), 1/s².
+        kv: velocity gain, scalar or (3,), 1/s.
         feedforward: add the reference's velocity and acceleration (ẋ_d, ẍ_d).
         singular: fade the task's near-singular directions (spec §6) with thresholds derived
             from the robot (:mod:`taskstack.singularity`); False inverts them as they come.
@@ -186,7 +187,8 @@ class Orientation(_TrackedFrameTask):
             :class:`~taskstack.references.RotationMinimumJerk`) or callable ``t -> (3, 3)`` whose
             velocity / acceleration are the angular velocity / acceleration in world axes; None holds
             the orientation of the first tick the task is evaluated.
-        kp, kv: PD gains, scalar or (3,).
+        kp: position gain, scalar or (3,), 1/s².
+        kv: velocity gain, scalar or (3,), 1/s.
         feedforward: add the reference's angular velocity and acceleration.
         singular: as for :class:`Position`.
     """
@@ -243,8 +245,10 @@ class Pose(_FrameTask):
 
     Args:
         frame: frame name.
-        position, rotation: targets as for :class:`Position` and :class:`Orientation`.
-        kp, kv: PD gains, scalar or (6,) ([position; orientation]).
+        position: target as for :class:`Position`.
+        rotation: target as for :class:`Orientation`.
+        kp: position gain, scalar or (6,) ([position; orientation]), 1/s².
+        kv: velocity gain, scalar or (6,), 1/s.
         feedforward: add the references' velocities and accelerations.
         singular: as for :class:`Position` (the six rows are filtered together, position and
             orientation rows each in units of their typical σ).

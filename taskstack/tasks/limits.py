@@ -37,12 +37,14 @@ class JointLimits(TaskGroup):
     """One 1-D block per joint, active in a buffer inside each joint's limits.
 
     Args:
-        lower, upper: limits, rad: None (the robot description's), a scalar for every joint, a
+        lower: lower limits, rad: None (the robot description's), a scalar for every joint, a
             sequence in joint order, or a mapping joint name → value (others from the robot).
             The paper's experiments use ±0.78 rad.
+        upper: upper limits, rad, as ``lower``.
         buffer: β, rad, scalar or per joint (sequence or mapping); default 0.15 (the paper's).
         joints: joints to guard (default every joint with finite limits).
-        kp, kv: gains of the drive to the buffer edge.
+        kp: position gain of the drive to the buffer edge, 1/s².
+        kv: its velocity gain, 1/s.
     """
 
     def __init__(

@@ -25,7 +25,8 @@ class JointPosture(Task):
         target: joint positions (m,), rad, in the order of ``joints``; a Reference or callable
             ``t -> (m,)``; None holds the configuration of the first tick.
         joints: joint names; None = every joint in model order.
-        kp, kv: PD gains, scalar or (m,).
+        kp: position gain, scalar or (m,), 1/s².
+        kv: velocity gain, scalar or (m,), 1/s.
         feedforward: add the reference's velocity and acceleration.
     """
 
