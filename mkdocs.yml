@@ -35,6 +35,9 @@ plugins:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Tutorials:
+      - Inserting, removing and moving tasks: tutorial-transitions.md
+      - Bringing your own robot: tutorial-robot.md
   - Guides:
       - Writing a plugin: plugins.md
       - Joint limits, singularities, torque limits: safety.md
