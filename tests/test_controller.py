@@ -200,7 +200,7 @@ def test_fast_engine_equals_reference_through_every_scenario(name):
     assert compared > 100 and worst <= 1e-9, (name, worst)
     distribution = {p.name: p.distribution for p in registry().plugins}
     own = distribution[registry().scenarios[name].plugin] == "taskstack"  # not a plugin's
-    if own and name not in ("pose_step", "paper_6_1_potential_field"):  # nothing in transition
+    if own and name != "pose_step":  # nothing in transition there
         assert transitions > 0, f"{name}: no tick in transition was compared"
 
 

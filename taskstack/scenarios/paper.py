@@ -20,8 +20,9 @@ singularity: measured, σ → 0).
 ``paper_6_1_beyond_range``              Figs. 8, 10: the tool goes to a target the fourth joint
                                         (wrist roll 1) cannot reach within ±0.78 rad, and stays.
 ``paper_6_1_potential_field``           Figs. 8–9: the same motion with the potential field
-                                        (η = 0.5, ρ₀ = 0.08 rad, plugin ``potential_field_limits``)
-                                        in place of the joint-limit task.
+                                        (η = 0.5, ρ₀ = 0.08 rad) in place of the joint-limit task:
+                                        registered by the potential-field plugin, with its task,
+                                        from :func:`paper_stack` and :func:`paper_scenario`.
 ``paper_6_2_singularity``               Figs. 11–13: the tool goes outward (the arm stretches
                                         toward the elbow singularity) and sideways, and back.
 ``paper_6_3_limit_and_singularity``     Figs. 14–17: both at once, joint limit > orientation >
@@ -56,7 +57,7 @@ from taskstack.activation import SingularFilter
 from taskstack.dynamics import DynamicsBackend, ModelInfo
 from taskstack.errors import ShapeError, TaskError, UnknownNameError
 from taskstack.log import RunLog
-from taskstack.plugins import Registry, registry
+from taskstack.plugins import Registry
 from taskstack.references import MinimumJerk, ReferenceSample
 from taskstack.robots import RobotDescription
 from taskstack.scenarios import Scenario, ScenarioContext
@@ -69,7 +70,6 @@ __all__ = [
     "LIMIT_AND_SINGULARITY",
     "PAPER_BUFFER",
     "PAPER_LIMIT",
-    "POTENTIAL_FIELD",
     "SCENARIOS",
     "SETUPS",
     "SINGULARITY",
@@ -80,6 +80,8 @@ __all__ = [
     "Timeline",
     "in_buffer",
     "paper_limits",
+    "paper_scenario",
+    "paper_stack",
     "register",
     "setup",
     "singular_split",
@@ -88,14 +90,10 @@ __all__ = [
 
 #: The paper's joint limits (±, rad) and buffer width β (rad), §6.1.
 PAPER_LIMIT, PAPER_BUFFER = 0.78, 0.15
-#: The paper's potential field: gain η (rad⁴/s²) and influence distance ρ₀ (rad), §6.1.
-PAPER_ETA, PAPER_INFLUENCE = 0.5, 0.08
 #: The paper's limit window is centred on q = 0 (for arm6's 6 joints: straight up).
 PAPER_CENTRE = (0.0,) * 6
 #: Gains of the lowest level (joint posture toward the start), 1/s² and 1/s: ω = 5 rad/s, ζ = 1.
 POSTURE_KP, POSTURE_KV = 25.0, 10.0
-#: Registered name of the potential-field plugin task (``plugins/potential_field``).
-POTENTIAL_FIELD_TASK = "potential_field_limits"
 
 
 @dataclass(frozen=True)
@@ -258,13 +256,16 @@ def _tool_tasks(
     )
 
 
-def _stack(
+def paper_stack(
     context: ScenarioContext,
     experiment: str,
     *,
     limits: TaskBase | None,
     singular: bool,
 ) -> Stack:
+    """The paper's stack for ``experiment``: ``limits`` (a joint-limit task, the potential
+    field, or None) > orientation > position (with the experiment's SingularFilter if
+    ``singular``) > joint posture."""
     spec = setup(experiment, context.robot.name)
     orientation, position = _tool_tasks(context, spec, TIMELINES[experiment])
     levels = [] if limits is None else [Level([limits], name="limits")]
@@ -288,43 +289,29 @@ def _joint_limits(context: ScenarioContext, experiment: str) -> JointLimits:
 
 def joint_limit(context: ScenarioContext) -> Stack:
     """6.1 (Figs. 5–7): limits > orientation (held) > position (out and back) > posture."""
-    return _stack(context, "6.1", limits=_joint_limits(context, "6.1"), singular=False)
+    return paper_stack(context, "6.1", limits=_joint_limits(context, "6.1"), singular=False)
 
 
 def beyond_range(context: ScenarioContext) -> Stack:
     """6.1 comparison, IDVA side (Figs. 8, 10): the target lies beyond the fourth joint's range."""
     limits = _joint_limits(context, "6.1 beyond")
-    return _stack(context, "6.1 beyond", limits=limits, singular=False)
-
-
-def potential_field(context: ScenarioContext) -> Stack:
-    """6.1 comparison, potential-field side (Figs. 8–9): the motion of ``beyond_range`` with the
-    paper's potential field (additive, no priority) instead of the joint-limit task."""
-    spec = setup("6.1 beyond", context.robot.name)
-    lower, upper = paper_limits(spec, context.model, context.robot.home_q)
-    try:
-        field = registry().tasks.get_obj(POTENTIAL_FIELD_TASK)
-    except UnknownNameError:
-        raise TaskError(
-            f"scenario paper_6_1_potential_field needs the task {POTENTIAL_FIELD_TASK!r} of the "
-            "potential-field plugin: pip install -e plugins/potential_field (and do not disable "
-            "it in TASKSTACK_DISABLE_PLUGINS)"
-        ) from None
-    task = field(lower=lower, upper=upper, influence=PAPER_INFLUENCE, eta=PAPER_ETA)
-    return _stack(context, "6.1 beyond", limits=task, singular=False)
+    return paper_stack(context, "6.1 beyond", limits=limits, singular=False)
 
 
 def singularity(context: ScenarioContext) -> Stack:
     """6.2 (Figs. 11–13): orientation > position with a SingularFilter > posture."""
-    return _stack(context, "6.2", limits=None, singular=True)
+    return paper_stack(context, "6.2", limits=None, singular=True)
 
 
 def limit_and_singularity(context: ScenarioContext) -> Stack:
     """6.3 (Figs. 14–17): limits > orientation > position with a SingularFilter > posture."""
-    return _stack(context, "6.3", limits=_joint_limits(context, "6.3"), singular=True)
+    return paper_stack(context, "6.3", limits=_joint_limits(context, "6.3"), singular=True)
 
 
-def _scenario(build: Callable[[ScenarioContext], Stack], experiment: str, summary: str) -> Scenario:
+def paper_scenario(
+    build: Callable[[ScenarioContext], Stack], experiment: str, summary: str
+) -> Scenario:
+    """A Scenario of ``experiment``'s duration and start configuration."""
     return Scenario(
         build,
         duration=TIMELINES[experiment].duration,
@@ -333,23 +320,18 @@ def _scenario(build: Callable[[ScenarioContext], Stack], experiment: str, summar
     )
 
 
-JOINT_LIMIT = _scenario(
+JOINT_LIMIT = paper_scenario(
     joint_limit,
     "6.1",
     "paper 6.1: the base enters its joint-limit buffer, the tool rejoins its path",
 )
-BEYOND_RANGE = _scenario(
+BEYOND_RANGE = paper_scenario(
     beyond_range, "6.1 beyond", "paper 6.1 comparison: target beyond the 4th joint's range, IDVA"
 )
-POTENTIAL_FIELD = _scenario(
-    potential_field,
-    "6.1 beyond",
-    "paper 6.1 comparison: the same target with the potential field (η 0.5, ρ₀ 0.08)",
-)
-SINGULARITY = _scenario(
+SINGULARITY = paper_scenario(
     singularity, "6.2", "paper 6.2: the arm stretches, the singular direction fades and returns"
 )
-LIMIT_AND_SINGULARITY = _scenario(
+LIMIT_AND_SINGULARITY = paper_scenario(
     limit_and_singularity, "6.3", "paper 6.3: joint limit > orientation > position, singular split"
 )
 
@@ -357,7 +339,6 @@ LIMIT_AND_SINGULARITY = _scenario(
 SCENARIOS: dict[str, Scenario] = {
     "paper_6_1_joint_limit": JOINT_LIMIT,
     "paper_6_1_beyond_range": BEYOND_RANGE,
-    "paper_6_1_potential_field": POTENTIAL_FIELD,
     "paper_6_2_singularity": SINGULARITY,
     "paper_6_3_limit_and_singularity": LIMIT_AND_SINGULARITY,
 }
