@@ -18,7 +18,7 @@ markdown_extensions:
   - pymdownx.arithmatex:
       generic: true
   - pymdownx.snippets:
-      base_path: ["."]
+      base_path: [!relative $config_dir]
       check_paths: true
 plugins:
   - search

@@ -36,6 +36,7 @@ def captured(fd: int) -> Iterator[Captured]:
     with _LOCK, tempfile.TemporaryFile() as capture:
         if stream is not None:
             stream.flush()
+        _flush_c_streams()  # what C buffered before the capture goes where it was meant to
         saved = os.dup(fd)
         try:
             os.dup2(capture.fileno(), fd)

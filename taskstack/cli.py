@@ -8,11 +8,12 @@ taskstack list
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from taskstack.errors import TaskstackError
+from taskstack.errors import TaskError, TaskstackError
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -44,7 +45,7 @@ def _run(args: argparse.Namespace) -> int:
         repair_inertia=args.repair_inertia,
     )
     faults = _faults(args)
-    out = None
+    out, stale = None, []
     if args.out is not None:
         changed = [
             args.dynamics if args.dynamics != "pinocchio" else "",
@@ -52,8 +53,12 @@ def _run(args: argparse.Namespace) -> int:
             "saturated" if args.saturate else "",
             "faults" if faults is not None else "",
         ]
-        name = args.name or "-".join([args.scenario, robot.name, args.sim, *filter(None, changed)])
-        out = _fresh_folder(args.out / name, overwrite=args.overwrite)
+        name = (
+            _checked_name(args.name)
+            if args.name is not None
+            else "-".join([args.scenario, robot.name, args.sim, *filter(None, changed)])
+        )
+        out, stale = _fresh_folder(args.out / name, overwrite=args.overwrite)
     result = run_scenario(
         args.scenario,
         simulator=args.sim,
@@ -67,6 +72,8 @@ def _run(args: argparse.Namespace) -> int:
         saturate=args.saturate,
         faults=faults,
     )
+    for old in set(stale) - set(result.files):  # what the previous run wrote and this one did not
+        old.unlink(missing_ok=True)
     print(f"scenario {result.scenario} on robot {result.robot}, simulator {result.simulator}")
     print(result.metrics.table())
     for path in result.files:
@@ -78,29 +85,38 @@ def _run(args: argparse.Namespace) -> int:
 RUN_FILES = ("log.npz", "log.csv", "metrics.json", "*.png", "report.html")
 
 
-def _fresh_folder(folder: Path, *, overwrite: bool) -> Path:
-    """``folder``, or with ``overwrite`` its previous run's files removed; if it holds files and
-    not ``overwrite``, the first ``folder-2``, ``folder-3``, ... that does not (said on stderr)."""
-
-    def used(path: Path) -> bool:
-        return path.is_dir() and any(path.iterdir())
-
+def _fresh_folder(folder: Path, *, overwrite: bool) -> tuple[Path, list[Path]]:
+    """The folder a run writes to, made here (so that two runs never share one), and the files of
+    a previous run in it that the new run should replace (``overwrite``: removed once it has
+    written its own). Without ``overwrite``, a folder that holds files is kept and the first
+    ``folder-2``, ``folder-3``, ... that does not is taken (said on stderr)."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
     if overwrite:
-        for pattern in RUN_FILES:
-            for old in folder.glob(pattern):
-                old.unlink()
-        return folder
-    if not used(folder):
-        return folder
-    k = 2
-    while used(folder.with_name(f"{folder.name}-{k}")):
-        k += 1
-    fresh = folder.with_name(f"{folder.name}-{k}")
-    print(
-        f"taskstack: {folder} holds a run; writing to {fresh} (--overwrite replaces it)",
-        file=sys.stderr,
-    )
-    return fresh
+        folder.mkdir(exist_ok=True)
+        return folder, [old for pattern in RUN_FILES for old in folder.glob(pattern)]
+    candidate, k = folder, 1
+    while True:
+        try:
+            candidate.mkdir()
+            break
+        except FileExistsError:
+            if candidate.is_dir() and not any(candidate.iterdir()):
+                break  # an empty folder: taken
+            k += 1
+            candidate = folder.with_name(f"{folder.name}-{k}")
+    if candidate != folder:
+        print(
+            f"taskstack: {folder} holds a run; writing to {candidate} (--overwrite replaces it)",
+            file=sys.stderr,
+        )
+    return candidate, []
+
+
+def _checked_name(name: str) -> str:
+    """A run folder's name given with --name: one path component."""
+    if not name or name in (".", "..") or "/" in name or (os.sep != "/" and os.sep in name):
+        raise TaskError(f"--name must be a folder name, not a path, got {name!r}")
+    return name
 
 
 def _faults(args: argparse.Namespace) -> object:

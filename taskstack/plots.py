@@ -224,13 +224,14 @@ def _tasks(plt: object, log: RunLog, path: Path, title: str) -> Path | None:
 
 
 def _coordinate_labels(name: str, unit: str, count: int, log: RunLog) -> list[str]:
-    """Names of a panel's coordinates: x, y, z (m), rx, ry, rz (rad, a frame task), the joints
-    (rad, one per joint), else x[i]."""
+    """Names of a panel's coordinates: x, y, z (m), rx, ry, rz (rad, a frame task: named pose,
+    position or orientation), the joints (one per joint, another task), else x[i]."""
+    frame_task = name.split(":", 1)[0] in ("pose", "position", "orientation")
     if count == 3 and unit == "m":
         return ["x", "y", "z"]
-    if count == 3 and unit == "rad" and count != len(log.joint_names):
+    if count == 3 and unit == "rad" and frame_task:
         return ["rx", "ry", "rz"]
-    if count == len(log.joint_names) and unit in ("rad", "m", ""):
+    if count == len(log.joint_names) and not frame_task:
         return list(log.joint_names)
     return [f"x[{i}]" for i in range(count)]
 

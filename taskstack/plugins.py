@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import inspect
 import os
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -178,7 +179,13 @@ def _task_problem(name: str, obj: object) -> str:
             f"{obj!r} is not a task class; register a subclass of taskstack.tasks.Task (one "
             "block) or TaskGroup (several), the class itself, not an instance"
         )
-    if obj.example.__func__ is TaskBase.example.__func__:  # type: ignore[attr-defined]
+    example = inspect.getattr_static(obj, "example")
+    if not isinstance(example, classmethod):
+        return (
+            f"{obj.__name__}.example must be a classmethod: put @classmethod above "
+            "def example(cls, model)"
+        )
+    if example.__func__ is TaskBase.__dict__["example"].__func__:
         return (
             f"{obj.__name__} defines no example(model), which the conformance kit checks it "
             "through; add\n    @classmethod\n    def example(cls, model):\n"

@@ -180,6 +180,12 @@ def test_output_folders_name_what_changed_and_are_not_overwritten(tmp_path, caps
     assert (tmp_path / "pose_step-arm6-integrator-enforced-faults" / "metrics.json").is_file()
     assert main([*args, "--out", str(tmp_path), "--name", "mine"]) == 0
     assert (tmp_path / "mine" / "metrics.json").is_file()
+    for bad in ("..", ".", "../elsewhere", "a/b"):  # a name, not a path out of --out
+        assert main([*args, "--out", str(tmp_path), "--name", bad, "--overwrite"]) == 2
+        assert "--name must be a folder name" in capsys.readouterr().err
+    before = sorted(p.name for p in first.iterdir())  # a failing run removes nothing
+    assert main([*args[:3], "gazebo", *args[4:], "--out", str(tmp_path), "--overwrite"]) == 2
+    assert sorted(p.name for p in first.iterdir()) == before
 
 
 def test_no_simulator_banner_and_no_stray_files(tmp_path):

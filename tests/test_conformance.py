@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from taskstack.errors import ConformanceError
-from taskstack.tasks import Task
+from taskstack.tasks import Task, TaskBase
 from taskstack.testing import (
     check_robot_description,
     check_simulator,
@@ -84,7 +84,11 @@ def test_a_correct_plugin_task_passes():
 
 def test_the_kit_names_what_is_wrong():
     class NoExample(_Height):
-        example = Task.example
+        example = TaskBase.__dict__["example"]  # TaskBase's own, as if none were written
+
+    class PlainExample(_Height):
+        def example(self, model):  # @classmethod forgotten
+            return _Height()
 
     class WrongJacobian(_Height):
         sign = -1.0
@@ -95,6 +99,8 @@ def test_the_kit_names_what_is_wrong():
 
     with pytest.raises(ConformanceError, match=r"NoExample defines no example\(model\)"):
         check_task(NoExample)
+    with pytest.raises(ConformanceError, match=r"PlainExample.example must be a classmethod"):
+        check_task(PlainExample)
     with pytest.raises(ConformanceError, match=r"WrongJacobian.*J v differs from the finite"):
         check_task(WrongJacobian)
     with pytest.raises(ConformanceError, match=r"WrongDrift.*drift differs from d/ds J"):
@@ -103,3 +109,18 @@ def test_the_kit_names_what_is_wrong():
         ConformanceError, match=r"a task is a subclass of taskstack\.tasks\.TaskBase"
     ):
         check_task(dict)  # type: ignore[arg-type]
+
+
+def test_a_jumping_activation_is_caught():
+    """A block whose h steps from 0 to 1 where the frame crosses a height: the kit finds the
+    jump on its path (a continuous h's steps halve with the spacing; this one's do not)."""
+
+    class Step(_Height):
+        def activation(self, state, t):
+            z = state.frame(self._fid).position_in_world[2]
+            if self._target is None:
+                self._target = z
+            return 1.0 if z > self._target + 0.02 else 0.0
+
+    with pytest.raises(ConformanceError, match=r"activation jumps by 1"):
+        check_task(Step)

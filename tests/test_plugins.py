@@ -99,7 +99,17 @@ def test_common_plugin_mistakes_are_named():
         build_registry([_plugin(taskstack_register_tasks=wrong_argument)])
 
     class NoExample(JointPosture):
-        example = TaskBase.example  # TaskBase's own: "define one"
+        example = TaskBase.__dict__["example"]  # TaskBase's own, as if none were written
+
+    class PlainExample(JointPosture):
+        def example(self, model):  # @classmethod forgotten
+            return JointPosture()
+
+    def register_plain(registry):
+        registry.tasks.add("plain_example", PlainExample)
+
+    with pytest.raises(RegistryError, match=r"PlainExample.example must be a classmethod"):
+        build_registry([_plugin(taskstack_register_tasks=register_plain)])
 
     def register_no_example(registry):
         registry.tasks.add("no_example", NoExample)

@@ -41,6 +41,7 @@ DivergenceError when the state stops being finite or runs away.
 from __future__ import annotations
 
 import math
+import sys
 from types import ModuleType
 from typing import Any
 
@@ -66,11 +67,24 @@ _NO_SPEED_LIMIT = math.inf
 _STATE_POSITION, _STATE_VELOCITY = 0, 1  # fields of getJointStates
 
 
+#: What PyBullet prints on import and on connecting, not passed on.
+_BANNERS = ("pybullet build time", "argv[0]")
+
+
+def _pass_on(out: str, err: str) -> None:
+    """What PyBullet printed during a capture, its banners left out, to where it was going."""
+    for text, stream in ((out, sys.stdout), (err, sys.stderr)):
+        kept = [line for line in text.splitlines(keepends=True) if not line.startswith(_BANNERS)]
+        if kept and stream is not None:
+            stream.write("".join(kept))
+
+
 def _import_pybullet() -> tuple[ModuleType, type]:
     try:
-        with captured(1), captured(2):  # PyBullet prints its build time
+        with captured(1) as out, captured(2) as err:  # PyBullet prints its build time
             import pybullet
             from pybullet_utils.bullet_client import BulletClient
+        _pass_on(out.text, err.text)
     except ImportError as exc:
         raise MissingDependencyError(
             f"the pybullet simulator needs PyBullet ({exc}); install it with "
@@ -104,8 +118,9 @@ class PybulletSimulator:
         self._pb = pybullet
         self._name = robot.name
         self._joint_names = rigid.info.joint_names
-        with captured(1), captured(2):  # and argv[0] on connecting
+        with captured(1) as out, captured(2) as err:  # and argv[0] on connecting
             self._client: Any = bullet_client(connection_mode=pybullet.DIRECT)
+        _pass_on(out.text, err.text)
         try:
             self._body = self._load(robot, rigid)
             self._joints, self._dofs = self._map_joints(robot)

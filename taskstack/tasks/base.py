@@ -86,6 +86,10 @@ class TaskBase(ABC):
     #: the limit of the joint named after the block's ":"), "distance" (x a distance kept above a
     #: safety value: the smallest). Each also gets its peak activation and time active.
     kind: str = "tracking"
+    #: Its blocks' activations are continuous functions of the state (what IDVA needs for a
+    #: continuous torque; taskstack.testing checks it). False only for a baseline that is not,
+    #: documented (the potential field: its blocks change with the joints in range).
+    continuous_activation: bool = True
 
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):
@@ -94,13 +98,15 @@ class TaskBase(ABC):
         if name is None:
             try:
                 name = self.default_name()
-            except AttributeError as exc:  # default_name() reads what __init__ sets after us
-                attribute = f" {exc.name!r}" if getattr(exc, "name", None) else ""
-                raise TaskError(
-                    f"{type(self).__name__}.default_name() reads the attribute{attribute}, which "
+            except AttributeError as exc:
+                missing = getattr(exc, "name", None)
+                if getattr(exc, "obj", None) is not self or not missing or hasattr(self, missing):
+                    raise  # another fault of default_name(): its own traceback
+                raise TaskError(  # it reads what __init__ sets after calling us
+                    f"{type(self).__name__}.default_name() reads the attribute {missing!r}, which "
                     f"is not set yet: in {type(self).__name__}.__init__, set it before calling "
                     "super().__init__(), or pass name=... to it"
-                ) from None
+                ) from exc
         self.name = name
 
     @classmethod

@@ -9,6 +9,7 @@ it sees at its first tick), the error is ``target − x``, so ``J v = −d(error
 
 from __future__ import annotations
 
+import inspect
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -49,9 +50,9 @@ class TaskConformance:
         states: random states checked.
         jacobian_error: largest |J v − FD(error)| over blocks, states and directions.
         drift_error: largest |drift − FD(J) q̇|.
-        activation_step: largest change of a block's activation between samples of a path
-            through the first state 1e-4 s apart (continuity: it shrinks with the spacing,
-            checked).
+        activation_step: largest change of a block's activation between samples 2e-3 s apart
+            along q + s q̇ through the first state (continuity: it shrinks with the spacing,
+            checked); NaN for a task that declares ``continuous_activation = False``.
     """
 
     task: str
@@ -134,7 +135,13 @@ def check_task(
     backend = registry().dynamics.get_obj(dynamics)(description)
     model = backend.model
     where = f"task {label} on robot {description.name!r}"
-    if cls.example.__func__ is TaskBase.example.__func__:  # type: ignore[attr-defined]
+    example = inspect.getattr_static(cls, "example")
+    if not isinstance(example, classmethod):
+        raise ConformanceError(
+            f"{where}: {label}.example must be a classmethod (@classmethod, taking cls and the "
+            "robot model), got " + type(example).__name__
+        )
+    if example.__func__ is TaskBase.__dict__["example"].__func__:
         raise ConformanceError(
             f"{where}: {label} defines no example(model); add a classmethod returning a valid "
             "instance for the robot model (its targets held at the first tick), e.g.\n"
@@ -142,7 +149,8 @@ def check_task(
         )
     rng = np.random.default_rng(seed)
     blocks: set[str] = set()
-    worst_jacobian = worst_drift = worst_step = 0.0
+    worst_jacobian = worst_drift = 0.0
+    worst_step = 0.0 if cls.continuous_activation else float("nan")  # nan: not checked
     blocks_checked_for_continuity = False
     for _ in range(states):
         instance = _example(cls, model, where)
@@ -175,7 +183,7 @@ def check_task(
                 )
         j, d = _finite_differences(instance, backend, q, dq, frames, parts, rng, tolerance, where)
         worst_jacobian, worst_drift = max(worst_jacobian, j), max(worst_drift, d)
-        if not blocks_checked_for_continuity:  # one state: 600 evaluations
+        if instance.continuous_activation and not blocks_checked_for_continuity:  # 900 calls
             worst_step = _activation_continuity(instance, backend, q, dq, frames, where)
             blocks_checked_for_continuity = True
     return TaskConformance(
@@ -266,7 +274,12 @@ def _expect(condition: bool, where: str, message: str) -> None:
 
 
 def _example(cls: type[TaskBase], model: ModelInfo, where: str) -> TaskBase:
-    instance = cls.example(model)
+    try:
+        instance = cls.example(model)
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where}: example(model) raised {type(exc).__name__}: {exc}"
+        ) from exc
     if not isinstance(instance, cls):
         raise ConformanceError(
             f"{where}: example(model) returned {instance!r}, not an instance of {cls.__name__}"
@@ -378,6 +391,8 @@ def _finite_differences(
             worst_j = max(worst_j, err)
     ahead, behind = at(q + h * dq, dq), at(q - h * dq, dq)
     for part, ev in parts:
+        if part not in ahead or part not in behind:
+            raise ConformanceError(f"{where}: block {part!r} disappears {h:g} s along q̇")
         fd = (ahead[part].jacobian - behind[part].jacobian) / (2 * h) @ dq
         err = float(np.abs(ev.drift - fd).max(initial=0.0))
         _expect(
@@ -398,27 +413,31 @@ def _activation_continuity(
     frames: Sequence[int],
     where: str,
 ) -> float:
-    """Largest activation step along q + s q̇ (s in [−0.01, 0.01] s) at spacings 1e-4 and 5e-5:
-    a jump stays as large when the spacing halves, a continuous h's step halves."""
+    """Largest activation step along q + s q̇ (s in [−0.3, 0.3] s: about ±0.3 rad, through the
+    buffers a random state is near) at spacings 2e-3 and 1e-3 s: a continuous h's step halves
+    with the spacing, a jump's does not. A block that appears or disappears between two samples
+    counts as a step from or to h = 0."""
 
     def steps(spacing: float) -> dict[str, float]:
         out: dict[str, float] = {}
         previous: dict[str, float] | None = None
-        for s in np.arange(-0.01, 0.01 + spacing / 2, spacing):
+        for s in np.arange(-0.3, 0.3 + spacing / 2, spacing):
             parts = dict(task.evaluate_parts(backend.compute(q + s * dq, dq, frames), 0.0))
             now = {name: ev.activation for name, ev in parts.items()}
             if previous is not None:
-                for name in now.keys() & previous.keys():
-                    out[name] = max(out.get(name, 0.0), abs(now[name] - previous[name]))
+                for name in now.keys() | previous.keys():
+                    step = abs(now.get(name, 0.0) - previous.get(name, 0.0))
+                    out[name] = max(out.get(name, 0.0), step)
             previous = now
         return out
 
-    coarse, fine = steps(1e-4), steps(5e-5)
+    coarse, fine = steps(2e-3), steps(1e-3)
     for name, step in fine.items():
         _expect(
             step < 1e-9 or step <= 0.75 * coarse.get(name, 0.0) + 1e-12,
             where,
-            f"block {name!r}: its activation jumps by {step:.3g} between samples 5e-5 rad "
-            f"apart ({coarse.get(name, 0.0):.3g} at 1e-4): h must be continuous",
+            f"block {name!r}: its activation jumps by {step:.3g} between samples 1e-3 s apart "
+            f"along q + s q̇ ({coarse.get(name, 0.0):.3g} at 2e-3): h must be continuous (a block "
+            "appearing or disappearing counts from h = 0)",
         )
     return max(coarse.values(), default=0.0)

@@ -113,6 +113,11 @@ class PotentialFieldLimits(TaskGroup):
         joints: joints to guard (default every joint with finite limits).
     """
 
+    kind = "position_limit"  # summarised as joint-limit blocks (taskstack.metrics)
+    #: Not a fade: a block per set of joints in range, at h = 1 (the paper's baseline; see the
+    #: module docstring), so the kit does not check its activation for continuity.
+    continuous_activation = False
+
     additive = True
 
     def __init__(

@@ -3,13 +3,22 @@ taskstack runs on its own), and one closed-loop run. Copy them with the plugin."
 
 from __future__ import annotations
 
+from importlib.metadata import entry_points
+
 import numpy as np
 import pytest
+import taskstack_template
 
 from taskstack.scenarios import run_scenario
 from taskstack.testing import check_robot_description, check_simulator, check_task, registered
 
-PLUGIN = "template"  # the entry point's name in pyproject.toml
+#: This package's entry point in the taskstack group (its name in pyproject.toml), found by the
+#: package it points into: renaming the package renames nothing here.
+PLUGIN = next(
+    ep.name
+    for ep in entry_points(group="taskstack")
+    if ep.value.split(".")[0] == taskstack_template.__name__
+)
 
 
 @pytest.mark.parametrize("robot", ["template_arm", "arm6"])
