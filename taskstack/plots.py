@@ -49,7 +49,10 @@ def _pyplot():  # noqa: ANN202 - matplotlib's module
 
 
 def plot_run(log: RunLog, model: ModelInfo, out_dir: str | Path, title: str = "") -> list[Path]:
-    """Write the figures of ``log`` into ``out_dir`` (see the module docstring); their paths."""
+    """Write the figures of ``log`` into ``out_dir`` (see the module docstring); their paths
+    (none for a log without ticks)."""
+    if len(log.time) == 0:
+        return []
     plt = _pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,8 +116,10 @@ def _legend(ax: object, shown: int, total: int) -> None:
     if not handles:
         return
     if total > shown:
+        from matplotlib.lines import Line2D
+
         labels = [*labels, f"+ {total - shown} more"]
-        handles = [*handles, handles[0].__class__([], [], alpha=0.0)]
+        handles = [*handles, Line2D([], [], alpha=0.0)]
     ax.legend(  # type: ignore[attr-defined]
         handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
     )

@@ -82,3 +82,9 @@ def test_constraint_groups_and_the_report(tmp_path, dynamics):
     text = report.read_text()
     assert all(f'src="{p.name}"' in text for p in figures)
     assert "collision (distances above a safety value): 12 blocks, 2 active" in text
+
+
+def test_a_log_without_ticks_draws_nothing(tmp_path, dynamics):
+    empty = RunLog(np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6)),
+                   joint_names=dynamics.model.joint_names)  # fmt: skip
+    assert plot_run(empty, dynamics.model, tmp_path) == []
