@@ -44,6 +44,16 @@ def _run(args: argparse.Namespace) -> int:
         fixed_joints=args.fix,
         repair_inertia=args.repair_inertia,
     )
+    if args.figures == "paper":
+        from taskstack.scenarios.paper import EXPERIMENTS
+
+        if args.scenario not in EXPERIMENTS:
+            raise TaskError(
+                f"--figures paper draws the paper's figure of its experiments: "
+                f"{', '.join(EXPERIMENTS)}; {args.scenario!r} is not one"
+            )
+        if args.out is None:
+            raise TaskError("--figures paper writes paper.png: give --out DIR")
     faults = _faults(args)
     out, stale = None, []
     if args.out is not None:
@@ -72,11 +82,20 @@ def _run(args: argparse.Namespace) -> int:
         saturate=args.saturate,
         faults=faults,
     )
-    for old in set(stale) - set(result.files):  # what the previous run wrote and this one did not
+    files = list(result.files)
+    if args.figures == "paper" and out is not None:
+        from taskstack.plots import write_report
+        from taskstack.scenarios.paper import paper_figure
+
+        paper = paper_figure(result, out / "paper.png")
+        figures = [paper, *(f for f in files if f.suffix == ".png")]
+        files += [paper, write_report(out, f"{args.scenario} — {robot.name} on {args.sim}",
+                                      result.metrics.table(), figures)]  # fmt: skip
+    for old in set(stale) - set(files):  # what the previous run wrote and this one did not
         old.unlink(missing_ok=True)
     print(f"scenario {result.scenario} on robot {result.robot}, simulator {result.simulator}")
     print(result.metrics.table())
-    for path in result.files:
+    for path in dict.fromkeys(files):
         print(f"  wrote {path}")
     return 0
 
@@ -219,6 +238,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "SCENARIO-ROBOT-SIMULATOR and what else differs from the defaults",
     )
     output.add_argument("--name", default=None, help="that folder's name instead")
+    output.add_argument(
+        "--figures",
+        choices=("standard", "paper"),
+        default="standard",
+        help="'paper' adds paper.png, the analogue of the paper's figure (its scenarios only)",
+    )
     output.add_argument(
         "--overwrite",
         action="store_true",

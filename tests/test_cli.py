@@ -224,3 +224,18 @@ def test_the_collision_summary_prints_its_margin(capsys):
     blocks, active, closest = int(found.group(1)), int(found.group(2)), float(found.group(3))
     assert 0.05 < closest < 0.15 and 0 < active < blocks
     assert "nan" not in out
+
+
+def test_the_paper_figure_from_the_command_line(tmp_path, capsys):
+    """--figures paper adds paper.png (and shows it in report.html) for a paper scenario;
+    another scenario, or no --out, is refused before the run, naming the paper's scenarios."""
+    args = ["run", "paper_6_1_joint_limit", "--sim", "integrator", "--quiet", "--duration", "1.0"]
+    assert main([*args, "--out", str(tmp_path), "--figures", "paper"]) == 0
+    folder = tmp_path / "paper_6_1_joint_limit-arm6-integrator"
+    assert (folder / "paper.png").stat().st_size > 10_000
+    assert 'src="paper.png"' in (folder / "report.html").read_text()
+    assert main(["run", "pose_step", "--sim", "integrator", "--out", str(tmp_path),
+                 "--figures", "paper"]) == 2  # fmt: skip
+    assert "paper_6_1_joint_limit" in capsys.readouterr().err
+    assert main([*args, "--figures", "paper"]) == 2
+    assert "give --out DIR" in capsys.readouterr().err

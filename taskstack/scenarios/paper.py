@@ -50,6 +50,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -57,15 +58,16 @@ from taskstack.activation import SingularFilter
 from taskstack.dynamics import DynamicsBackend, ModelInfo
 from taskstack.errors import ShapeError, TaskError, UnknownNameError
 from taskstack.log import RunLog
-from taskstack.plugins import Registry
+from taskstack.plugins import Registry, registry
 from taskstack.references import MinimumJerk, ReferenceSample
 from taskstack.robots import RobotDescription
-from taskstack.scenarios import Scenario, ScenarioContext
+from taskstack.scenarios import Scenario, ScenarioContext, ScenarioResult
 from taskstack.stack import Level, Stack
 from taskstack.tasks import JointLimits, JointPosture, Orientation, Position, TaskBase
 
 __all__ = [
     "BEYOND_RANGE",
+    "EXPERIMENTS",
     "JOINT_LIMIT",
     "LIMIT_AND_SINGULARITY",
     "PAPER_BUFFER",
@@ -79,6 +81,7 @@ __all__ = [
     "ThereAndBack",
     "Timeline",
     "in_buffer",
+    "paper_figure",
     "paper_limits",
     "paper_scenario",
     "paper_stack",
@@ -462,3 +465,89 @@ def singular_split(
     for t in left:
         rejoining |= (time >= t) & (time < t + settle)
     return SingularSplit(time, sigma, along, across, rejoining)
+
+
+#: Scenario → the experiment key of SETUPS it runs (paper_6_1_potential_field: the potential-field
+#: plugin's).
+EXPERIMENTS = {
+    "paper_6_1_joint_limit": "6.1",
+    "paper_6_1_beyond_range": "6.1 beyond",
+    "paper_6_1_potential_field": "6.1 beyond",
+    "paper_6_2_singularity": "6.2",
+    "paper_6_3_limit_and_singularity": "6.3",
+}
+
+
+def paper_figure(result: ScenarioResult, path: Path) -> Path:
+    """The analogue of the paper's figure: the guarded joint (angle with its buffer and limit,
+    velocity, activation), σ and h of the singular direction, and the tool's x, y, z (desired
+    dashed, actual solid)."""
+    from taskstack.plots import _pyplot
+    from taskstack.robots import load
+
+    plt = _pyplot()
+    log, experiment = result.log, EXPERIMENTS[result.scenario]
+    robot = load(result.robot)
+    model = registry().dynamics.get_obj("pinocchio")(robot).model
+    spec = setup(experiment, result.robot)
+    panels: list[str] = []
+    if spec.joint is not None and experiment != "6.2":
+        panels += ["angle", "velocity", "activation"]
+    if log.singular_values:
+        panels += ["sigma", "h"]
+    panels += ["x", "y", "z"]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 1.35 * len(panels)), sharex=True)
+    t = log.time
+    tool = robot.tool_frame
+    for ax, panel in zip(axes, panels, strict=True):
+        if panel in ("angle", "velocity", "activation"):
+            j = log.joint_names.index(spec.joint)
+            lower, upper = (limit[j] for limit in paper_limits(spec, model, robot.home_q))
+            if panel == "angle":
+                ax.plot(t, log.q[:, j], color="C0")
+                side = (
+                    upper
+                    if abs(log.q[:, j] - upper).min() < abs(log.q[:, j] - lower).min()
+                    else lower
+                )
+                edge = side - PAPER_BUFFER if side == upper else side + PAPER_BUFFER
+                ax.axhline(side, color="k", linewidth=0.9, label=f"limit {side:.2f}")
+                ax.axhline(
+                    edge, color="k", linestyle="--", linewidth=0.8, label=f"buffer {edge:.2f}"
+                )
+                ax.set_ylabel(f"{spec.joint}\n[rad]", fontsize=7)
+                ax.legend(fontsize=6, loc="best")
+            elif panel == "velocity":
+                ax.plot(t, log.dq[:, j], color="C1")
+                ax.set_ylabel("velocity\n[rad/s]", fontsize=7)
+            else:
+                for name, h in log.activation.items():
+                    if (
+                        name.startswith(("joint_limits:", "potential_field_limits:"))
+                        and np.nanmax(h) > 0
+                    ):
+                        ax.plot(t, np.nan_to_num(h), label=name.split(":", 1)[1])
+                ax.set_ylim(-0.05, 1.05)
+                ax.set_ylabel("activation h", fontsize=7)
+                ax.legend(fontsize=6, loc="best")
+        elif panel == "sigma":
+            ax.plot(t, log.singular_values["position"][:, 0], color="C3")
+            ax.axhline(spec.sigma_high, color="k", linestyle="--", linewidth=0.8)
+            ax.axhline(spec.sigma_low, color="k", linestyle=":", linewidth=0.8)
+            ax.set_ylabel("σ min\n[1/kg]", fontsize=7)
+        elif panel == "h":
+            ax.plot(t, log.singular_activation["position"][:, 0], color="C3")
+            ax.set_ylim(-0.05, 1.05)
+            ax.set_ylabel("h(σ)", fontsize=7)
+        else:
+            i = "xyz".index(panel)
+            ax.plot(t, log.x_desired[f"position:{tool}"][:, i], "--", color="k", linewidth=0.9)
+            ax.plot(t, log.x[f"position:{tool}"][:, i], color="C0")
+            ax.set_ylabel(f"{panel} [m]", fontsize=7)
+        ax.tick_params(labelsize=7)
+    axes[-1].set_xlabel("time [s]  (tool: dashed desired, solid actual)", fontsize=7)
+    fig.suptitle(f"{result.scenario} — {result.robot} on {result.simulator}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
