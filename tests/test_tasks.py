@@ -212,14 +212,14 @@ def test_an_attribute_set_after_the_base_initialiser_is_named():
         def default_name(self) -> str:
             return f"late_{self.frame}"
 
-        def jacobian(self, state):
-            raise NotImplementedError
+        def jacobian(self, state):  # never reached: construction fails first
+            return np.zeros((1, 6))
 
         def drift(self, state):
-            raise NotImplementedError
+            return np.zeros(1)
 
         def command(self, state, t):
-            raise NotImplementedError
+            return np.zeros(1)
 
     with pytest.raises(
         TaskError, match=r"Late.default_name\(\) reads the attribute 'frame'.*before calling super"

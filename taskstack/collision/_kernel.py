@@ -226,14 +226,10 @@ def _free_directions(
         directions[0] = edge
         m = 1
     else:  # a face: two unit tangents of n0
-        hx, hy, hz = (1.0, 0.0, 0.0) if abs(n0[0]) < 0.9 else (0.0, 1.0, 0.0)
-        ux, uy, uz = n0[1] * hz - n0[2] * hy, n0[2] * hx - n0[0] * hz, n0[0] * hy - n0[1] * hx
-        length = np.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / length, uy / length, uz / length
-        directions[0, 0], directions[0, 1], directions[0, 2] = ux, uy, uz
-        directions[1, 0] = n0[1] * uz - n0[2] * uy
-        directions[1, 1] = n0[2] * ux - n0[0] * uz
-        directions[1, 2] = n0[0] * uy - n0[1] * ux
+        basis = np.empty((3, 2))
+        _tangents(n0, basis)
+        for c in range(3):
+            directions[0, c], directions[1, c] = basis[c, 0], basis[c, 1]
         m = 2
     for d in range(m):
         for c in range(3):  # world = R g
