@@ -16,7 +16,7 @@ from taskstack.runner import run
 
 def main() -> None:
     robot = load("arm6")
-    pose = Pose("tool0")  # targets set below; orientation is held as it is at the first tick
+    pose = Pose("tool0")  # position target set below; the orientation holds where it starts
     stack = Stack([Level([pose], name="main"), Level([JointPosture()], name="posture")])
     controller = Controller(robot, stack)  # dynamics="pinocchio" by default
 

@@ -9,8 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from taskstack._checks import as_activation, as_positive
 from taskstack.errors import ValueRangeError
+from taskstack.validation import as_activation, as_positive
 
 __all__ = [
     "DirectionCoupling",

@@ -21,10 +21,11 @@ from types import MappingProxyType
 from typing import Literal, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from taskstack import engine_reference
 from taskstack.activation import SingularFilter
-from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
+from taskstack.dynamics import DynamicsBackend, DynamicsState, FrameState, ModelInfo
 from taskstack.engine import (
     DEFAULT_MAX_SUBSETS,
     DEFAULT_RANK_RTOL,
@@ -224,6 +225,14 @@ class Controller:
         velocity = np.zeros(self.model.nv) if dq is None else dq
         return self.dynamics.compute(q, velocity, (frame_id,)).frame(frame_id)
 
+    def state(self, q: ArrayLike, dq: ArrayLike | None = None) -> DynamicsState:
+        """The dynamics state at (q (n,) rad, q̇ (n,) rad/s; 0 by default) with every frame of the
+        model: for setting targets (``task.set_target_from_configuration(controller.state(q))``)
+        and inspecting, not for the control loop."""
+        velocity = np.zeros(self.model.nv) if dq is None else dq
+        every = tuple(range(len(self.model.frame_names)))
+        return self.dynamics.compute(q, velocity, every)  # type: ignore[arg-type]
+
     def compute(self, q: np.ndarray, dq: np.ndarray, t: float) -> TorqueRecord:
         """Torque at joint state (q (n,) rad, q̇ (n,) rad/s) and time t (s)."""
         t = float(t)
@@ -238,6 +247,7 @@ class Controller:
         self.stack.advance(t)
         active = self.stack.active(t)
         state = self.dynamics.compute(q, dq, self.stack.frames())
+        self.stack.enter(state, t)  # tasks entering now capture their unset targets
         too_fast = np.abs(state.dq) > self.model.velocity_limit
         over_velocity = self._over_velocity(too_fast, state.dq, t) if too_fast.any() else ()
         levels: list[Sequence[Block]] = []

@@ -23,9 +23,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from taskstack._checks import as_array
 from taskstack.errors import TaskError, UnknownFrameError, UnknownJointError
 from taskstack.linalg import MassMatrix
+from taskstack.validation import as_array
 
 __all__ = [
     "DynamicsBackend",

@@ -95,11 +95,11 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from taskstack import _kernels
-from taskstack._checks import as_activation, as_array
 from taskstack._kernels import warm_up
 from taskstack.activation import SingularFilter, cosine_step
 from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
 from taskstack.linalg import MassMatrix, cholesky_and_inverse
+from taskstack.validation import as_activation, as_array
 
 __all__ = [
     "Block",

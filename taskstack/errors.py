@@ -97,6 +97,20 @@ class TaskError(TaskstackError, ValueError):
     """A task was defined or used wrongly (bad gain, target of the wrong shape, not bound, ...)."""
 
 
+class TargetError(TaskError):
+    """A task was evaluated with no target set (give one, call ``set_target``, or
+    ``set_target_from_configuration``; a Controller captures unset targets at insertion)."""
+
+    @classmethod
+    def missing(cls, task: str) -> TargetError:
+        """The error for ``task`` (e.g. "task 'pose:tool0'") evaluated without a target."""
+        return cls(
+            f"{task} has no target: pass one when building it, call set_target(...), or "
+            "set_target_from_configuration(state) (a Controller does this when the task enters "
+            "its stack)"
+        )
+
+
 class ConformanceError(TaskstackError, AssertionError):
     """A plugin's task, robot or simulator fails a check of :mod:`taskstack.testing`."""
 

@@ -7,8 +7,8 @@ import functools
 import numpy as np
 from scipy.linalg import lapack
 
-from taskstack._checks import as_array
 from taskstack.errors import MassMatrixError, ShapeError
+from taskstack.validation import as_array
 
 __all__ = ["MassMatrix", "cholesky_and_inverse"]
 

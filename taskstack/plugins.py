@@ -189,7 +189,7 @@ def _task_problem(name: str, obj: object) -> str:
         return (
             f"{obj.__name__} defines no example(model), which the conformance kit checks it "
             "through; add\n    @classmethod\n    def example(cls, model):\n"
-            "        return cls(...)  # valid for the robot model, its target held at the first tick"
+            "        return cls(...)  # valid for the robot model (an unset target holds where it enters)"
         )
     return ""
 

@@ -14,19 +14,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
-from taskstack._checks import as_array, as_positive
 from taskstack.errors import ShapeError
-
-__all__ = [
-    "Constant",
-    "Function",
-    "MinimumJerk",
-    "Reference",
-    "ReferenceSample",
-    "RotationMinimumJerk",
-    "as_reference",
-]
+from taskstack.validation import as_array, as_positive
 
 
 @dataclass(frozen=True)
@@ -113,7 +104,12 @@ class Function:
         return out if isinstance(out, ReferenceSample) else ReferenceSample(np.asarray(out, float))
 
 
-def as_reference(target: object) -> Reference | None:
+#: What a task's target may be given as: a value (array-like, held constant), a Reference, a
+#: callable ``t -> value | ReferenceSample``, or None (no target yet).
+Target = ArrayLike | Reference | Callable[[float], "np.ndarray | ReferenceSample"] | None
+
+
+def as_reference(target: Target) -> Reference | None:
     """None, a Reference, a callable or a constant value, as a Reference (None stays None)."""
     if target is None or isinstance(target, Reference):
         return target  # type: ignore[return-value]

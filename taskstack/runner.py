@@ -14,12 +14,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from taskstack._checks import as_positive
 from taskstack.controller import Controller, TorqueRecord
 from taskstack.errors import SimulatorError, ValueRangeError
 from taskstack.faults import Faults
 from taskstack.log import LogRecorder, RunLog
 from taskstack.simulation import JointFriction, SimulatorBackend
+from taskstack.validation import as_positive
 
 __all__ = ["RunLog", "partial_log", "run"]
 

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from taskstack._checks import as_array
 from taskstack.dynamics import ModelInfo
 from taskstack.errors import UnknownJointError, ValueRangeError
+from taskstack.validation import as_array
 
 __all__ = ["LimitedTorque", "TorqueLimits"]
 

@@ -26,8 +26,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from taskstack._checks import as_array
 from taskstack.errors import DivergenceError, ShapeError, ValueRangeError
+from taskstack.validation import as_array
 
 __all__ = [
     "RUNAWAY_SPEED",

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from taskstack.activation import Ramp, SingularFilter
-from taskstack.dynamics import ModelInfo
+from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import NonFiniteError, StackError, UnknownNameError
 from taskstack.tasks.base import TaskBase
 
@@ -37,6 +37,7 @@ class _Entry:
     task: TaskBase
     ramp: Ramp | None  # None: steadily on (h = 1)
     removing: bool = False
+    inserted: bool = False  # on_insert called (at its first tick with a ramp above 0)
 
     def value(self, t: float) -> float:
         return 1.0 if self.ramp is None else self.ramp.value(t)
@@ -221,6 +222,16 @@ class Stack:
                         self._frames = None
                     else:
                         entry.ramp = None  # fully in
+
+    def enter(self, state: DynamicsState, t: float) -> None:
+        """Call :meth:`~taskstack.tasks.TaskBase.on_insert` of every task at its first tick in the
+        stack (its ramp above 0 at ``t``), where it captures a target left unset. Called once per
+        tick by the Controller, with the tick's state, before the tasks are evaluated."""
+        for level in self._levels:
+            for entry in level._entries:
+                if not entry.inserted and entry.value(t) > 0.0:
+                    entry.task.on_insert(state, t)
+                    entry.inserted = True
 
     def active(self, t: float) -> list[list[ActiveTask]]:
         """Per level, the tasks with their ramp activation at time ``t``, s (a pure query; ramps

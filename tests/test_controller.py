@@ -67,6 +67,49 @@ def test_scheduled_task_holds_what_it_sees_when_its_ramp_starts(arm6):
     np.testing.assert_allclose(record.tasks["late"].error, held - log.q[-1, 0], atol=1e-12)
 
 
+def test_a_reinserted_task_keeps_its_target_unless_it_is_unset(arm6):
+    """Insertion captures only an unset target: removed and inserted again, a task holds what it
+    held; after set_target(None) it holds where it enters again."""
+    stack = Stack([Level([], name="lock"), Level([JointPosture(arm6.home_q + 0.3)])])
+    controller = Controller(arm6, stack)
+    lock = JointPosture(joints=["base_yaw"], name="lock")
+    q = arm6.home_q.copy()
+    stack.insert(lock, "lock", over=0.0)
+    controller.compute(q, np.zeros(6), 0.0)
+    held = lock.target(controller.state(q), 0.0)
+    np.testing.assert_allclose(held, q[:1])
+    stack.remove(lock, over=0.0)
+    controller.compute(q + 0.2, np.zeros(6), 0.1)
+    controller.compute(q + 0.2, np.zeros(6), 0.2)  # gone
+    stack.insert(lock, "lock", over=0.0)
+    record = controller.compute(q + 0.2, np.zeros(6), 0.3)
+    np.testing.assert_allclose(record.tasks["lock"].error, -0.2)  # the old hold
+    stack.remove(lock, over=0.0)
+    controller.compute(q + 0.2, np.zeros(6), 0.4)
+    controller.compute(q + 0.2, np.zeros(6), 0.5)
+    lock.set_target(None)
+    stack.insert(lock, "lock", over=0.0)
+    record = controller.compute(q + 0.2, np.zeros(6), 0.6)
+    np.testing.assert_allclose(record.tasks["lock"].error, 0.0, atol=1e-12)  # held anew
+
+
+def test_controller_state_sets_targets_from_a_configuration(arm6):
+    pose = Pose("tool0")
+    controller = Controller(arm6, Stack([[pose], [JointPosture()]]))
+    q = arm6.home_q + 0.1
+    state = controller.state(q)
+    np.testing.assert_array_equal(state.q, q)
+    np.testing.assert_array_equal(state.dq, 0)
+    assert len(state.frames) == len(controller.model.frame_names)  # every frame
+    pose.set_target_from_configuration(state)
+    record = controller.compute(arm6.home_q, np.zeros(6), 0.0)
+    tool = controller.frame("tool0", q)
+    np.testing.assert_allclose(
+        record.tasks["pose:tool0"].error[:3],
+        tool.position_in_world - controller.frame("tool0", arm6.home_q).position_in_world,
+    )
+
+
 def test_acceleration_error_and_time_checks(arm6, start):
     p0, R0 = start
     pose = Pose("tool0", p0, R0)

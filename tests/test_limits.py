@@ -74,7 +74,7 @@ def test_joint_list_is_checked():
     from taskstack.errors import TaskError
 
     for joints in (["elbow_pitch", "elbow_pitch"], 5, "elbow_pitch", [1]):
-        with pytest.raises(TaskError, match="distinct joint names"):
+        with pytest.raises(TaskError, match=r"distinct joint names|sequence of joint names"):
             JointLimits(joints=joints)
 
 
@@ -111,7 +111,7 @@ def test_velocity_limits_checks(dynamics):
     for fraction in (0.0, 1.0, 1.5):
         with pytest.raises(ValueRangeError, match="fraction"):
             JointVelocityLimits(fraction=fraction)
-    with pytest.raises(TaskError, match="distinct joint names"):
+    with pytest.raises(TaskError, match=r"distinct joint names|sequence of joint names"):
         JointVelocityLimits(joints=["a", "a"])
     bad = JointVelocityLimits(limits={dynamics.model.joint_names[0]: 0.0})
     with pytest.raises(ValueRangeError, match="velocity limit must be finite and > 0"):

@@ -86,9 +86,9 @@ def test_law_input_errors():
         ValueRangeError, match=r"influence ρ₀ must be in \(0, \(upper − lower\)/2\]"
     ):
         repulsive_acceleration(0.0, -0.1, 0.1, 0.2)
-    with pytest.raises(ValueRangeError, match=r"clamp_ratio .* must be in \(0, 1\), got 1.0"):
+    with pytest.raises(ValueRangeError, match=r"clamp_ratio .* must lie in \(0, 1\), got 1.0"):
         repulsive_acceleration(0.0, -1.0, 1.0, clamp_ratio=1.0)
-    with pytest.raises(ValueRangeError, match=r"eta \(η\) must be > 0 rad⁴/s², got 0.0"):
+    with pytest.raises(ValueRangeError, match=r"eta \(η, rad⁴/s²\) must be > 0, got 0.0"):
         repulsive_acceleration(0.0, -1.0, 1.0, eta=0.0)
 
 
@@ -150,9 +150,9 @@ def test_task_errors(dynamics):
         PotentialFieldLimits(lower=[-1.0, -1.0]).bind(model)
     with pytest.raises(ValueRangeError, match="must lie below upper"):
         PotentialFieldLimits(lower=0.5, upper=0.2).bind(model)
-    with pytest.raises(TaskError, match="non-empty sequence without repeats"):
+    with pytest.raises(TaskError, match="non-empty sequence of distinct joint names"):
         PotentialFieldLimits(joints=["elbow_pitch", "elbow_pitch"])
-    with pytest.raises(ShapeError, match="eta must be a single number"):
+    with pytest.raises(ShapeError, match=r"eta \(η, rad⁴/s²\) must be a number, got \[0.5, 0.5\]"):
         PotentialFieldLimits(eta=[0.5, 0.5])
 
 

@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 from taskstack.errors import (
     ActivationError,
     ShapeError,
+    TargetError,
     TaskError,
     UnknownFrameError,
     UnknownJointError,
@@ -21,8 +22,10 @@ from taskstack.tasks.frame import rotation_error
 
 
 def _evaluate(task, dynamics, q, dq, t=0.0):
+    """Bind, and enter at (q, q̇) as a Controller does (an unset target holds there), then evaluate."""
     task.bind(dynamics.model)
     state = dynamics.compute(q, dq, task.frames())
+    task.on_insert(state, t)
     return state, task.evaluate(state, t)
 
 
@@ -89,13 +92,100 @@ def test_joint_posture_subset(dynamics):
     assert task.dim == 2 and task.name == "posture:wrist_pitch,shoulder_pitch"
 
 
-def test_hold_target_captures_first_tick(dynamics):
+def test_an_unset_target_is_an_error_until_set_or_captured_at_insertion(dynamics):
     task = JointPosture()
+    task.bind(dynamics.model)
     q0 = np.full(6, 0.2)
-    _, ev = _evaluate(task, dynamics, q0, np.zeros(6))
-    np.testing.assert_allclose(ev.error, 0)
-    ev2 = task.evaluate(dynamics.compute(q0 + 0.1, np.zeros(6)), 0.1)
-    np.testing.assert_allclose(ev2.error, -0.1)
+    state = dynamics.compute(q0, np.zeros(6))
+    assert not task.has_target
+    with pytest.raises(TargetError, match=r"task 'posture' has no target: .*set_target\(\.\.\.\)"):
+        task.evaluate(state, 0.0)
+    task.on_insert(state, 0.0)  # what a Controller does at the task's first tick in its stack
+    assert task.has_target
+    np.testing.assert_allclose(task.evaluate(state, 0.0).error, 0)
+    later = task.evaluate(dynamics.compute(q0 + 0.1, np.zeros(6)), 0.1)
+    np.testing.assert_allclose(later.error, -0.1)  # held, not re-latched
+    task.on_insert(dynamics.compute(q0 + 0.3, np.zeros(6)), 0.2)  # a target already set stays
+    np.testing.assert_allclose(task.target(state, 0.3), q0)
+    task.set_target(None)  # none again: the next insertion captures anew
+    assert not task.has_target
+
+
+def test_set_target_from_configuration_holds_the_frame_there(dynamics):
+    rng = np.random.default_rng(4)
+    q, dq = random_state(rng, dynamics.model)
+    pose = Pose("tool0", position=[0.3, 0.1, 0.4])
+    pose.bind(dynamics.model)
+    state = dynamics.compute(q, dq, pose.frames())
+    frame = state.frame(dynamics.model.frame_id("tool0"))
+    assert not pose.has_target  # its rotation is not set
+    pose.on_insert(state, 0.0)  # captures the rotation only
+    np.testing.assert_allclose(pose.error(state, 0.0)[:3], [0.3, 0.1, 0.4] - frame.position_in_world)
+    np.testing.assert_allclose(pose.error(state, 0.0)[3:], 0, atol=1e-12)
+    pose.set_target_from_configuration(state)  # both, explicitly
+    np.testing.assert_allclose(pose.error(state, 0.0), 0, atol=1e-12)
+    posture = JointPosture(joints=["shoulder_pitch", "wrist_roll_1"])
+    posture.bind(dynamics.model)
+    posture.set_target_from_configuration(state)
+    np.testing.assert_allclose(posture.target(state, 0.0), q[[1, 3]])
+
+
+class _Height(Task):
+    """Error only: the base derives f* = kp e − kv J q̇."""
+
+    dim = 1
+    kp = np.array([100.0])
+    kv = 20.0
+
+    def on_bind(self, model):
+        self._fid = model.frame_id("tool0")
+
+    def frames(self):
+        return (self._fid,)
+
+    def jacobian(self, state):
+        return state.frame(self._fid).jacobian_in_world[2:3]
+
+    def drift(self, state):
+        return state.frame(self._fid).drift_in_world[2:3]
+
+    def error(self, state, t):
+        return 0.5 - state.frame(self._fid).position_in_world[2:3]
+
+
+def test_a_task_that_writes_its_error_gets_a_pd_command(dynamics):
+    rng = np.random.default_rng(5)
+    q, dq = random_state(rng, dynamics.model)
+    task = _Height()
+    state, ev = _evaluate(task, dynamics, q, dq)
+    z_dot = ev.jacobian @ dq
+    np.testing.assert_allclose(ev.command, 100.0 * ev.error - 20.0 * z_dot, rtol=1e-12)
+    np.testing.assert_allclose(task.command(state, 0.0), ev.command, rtol=1e-12)
+    task.kp = 400.0  # gains may change between ticks
+    np.testing.assert_allclose(task.evaluate(state, 0.0).command, 400.0 * ev.error - 20.0 * z_dot)
+    task.kv = [-1.0]
+    with pytest.raises(ValueRangeError, match="task '_height' kv must be >= 0"):
+        task.evaluate(state, 0.0)
+
+
+def test_a_task_must_write_its_command_or_its_error():
+    class Neither(Task):
+        dim = 1
+
+        def jacobian(self, state):
+            return np.zeros((1, 6))
+
+        def drift(self, state):
+            return np.zeros(1)
+
+    with pytest.raises(TaskError, match=r"writes neither command.*nor error"):
+        Neither()
+
+    class Speed(_Height):
+        velocity_level = True
+
+    with pytest.raises(TaskError, match="velocity-level: write command"):
+        Speed()
 
 
 def test_callable_and_sample_targets(dynamics):
@@ -123,7 +213,7 @@ def test_validation_messages(dynamics):
         JointPosture().evaluate(dynamics.compute(np.zeros(6), np.zeros(6)), 0.0)
     with pytest.raises(TaskError, match="sequence of joint names"):
         JointPosture(joints="base_yaw")
-    with pytest.raises(TaskError, match="non-empty sequence without repeats"):
+    with pytest.raises(TaskError, match="non-empty sequence of distinct joint names"):
         JointPosture(joints=[])
     with pytest.raises(ShapeError, match=r"task 'lock' target must have shape \(1,\), got \(3,\)"):
         JointPosture([0.1, 0.2, 0.3], joints=["base_yaw"], name="lock")

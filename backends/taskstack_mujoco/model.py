@@ -44,11 +44,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from taskstack._checks import as_positive
 from taskstack.errors import MissingDependencyError, SimulatorWarning, TaskError
 from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
 from taskstack.urdf import resolve_mesh
+from taskstack.validation import as_positive
 
 if TYPE_CHECKING:
     import mujoco

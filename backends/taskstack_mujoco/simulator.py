@@ -24,10 +24,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from taskstack._checks import as_array
 from taskstack.errors import DivergenceError, MissingDependencyError, TaskstackError
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
+from taskstack.validation import as_array
 from taskstack_mujoco.dynamics import joint_space_terms
 from taskstack_mujoco.model import build_model, load_mujoco
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from taskstack._checks import as_array, as_positive
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
+from taskstack.validation import as_array, as_positive
 from taskstack_pinocchio.model import Configuration, build_model
 
 DEFAULT_DT = 0.002

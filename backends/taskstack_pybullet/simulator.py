@@ -47,12 +47,12 @@ from typing import Any
 
 import numpy as np
 
-from taskstack._checks import as_array, as_positive
 from taskstack._fd import captured
 from taskstack.errors import DivergenceError, MissingDependencyError, TaskError, TaskstackError
 from taskstack.robot_model import RobotModel, robot_model
 from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
+from taskstack.validation import as_array, as_positive
 
 __all__ = ["DEFAULT_DT", "GRAVITY", "PybulletSimulator"]
 

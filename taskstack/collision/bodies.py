@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from taskstack._checks import as_array
 from taskstack.collision.shapes import Box, Capsule, ConvexHull, Shape, Sphere
 from taskstack.dynamics import read_only
 from taskstack.errors import TaskError, ValueRangeError
+from taskstack.validation import as_array
 
 __all__ = ["Obstacle", "RobotBody"]
 

@@ -17,9 +17,9 @@ from pathlib import Path
 import coal
 import numpy as np
 
-from taskstack._checks import as_positive
 from taskstack.dynamics import read_only
 from taskstack.errors import TaskError, ValueRangeError
+from taskstack.validation import as_positive
 
 __all__ = ["Box", "Capsule", "ConvexHull", "RobotShape", "Shape", "Sphere"]
 

@@ -19,7 +19,6 @@ from typing import Literal
 
 import numpy as np
 
-from taskstack._checks import as_positive
 from taskstack.controller import Controller
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
 from taskstack.errors import DataError, TaskError
@@ -33,6 +32,7 @@ from taskstack.runner import partial_log, run
 from taskstack.scenarios.viewer import live_view
 from taskstack.simulation import JointFriction
 from taskstack.stack import Stack
+from taskstack.validation import as_positive
 
 __all__ = ["Scenario", "ScenarioContext", "ScenarioResult", "run_scenario"]
 

@@ -7,7 +7,7 @@ Write your own by subclassing :class:`Task` (see :mod:`taskstack.tasks.base`) an
 ``taskstack_register_tasks`` hook.
 """
 
-from taskstack.tasks.base import Task, TaskBase, TaskEvaluation, TaskGroup, TaskPart
+from taskstack.tasks.base import Coordinates, Task, TaskBase, TaskEvaluation, TaskGroup, TaskPart
 from taskstack.tasks.collision import CollisionAvoidance
 from taskstack.tasks.frame import Orientation, Pose, Position
 from taskstack.tasks.limits import JointLimits, JointVelocityLimits
@@ -15,6 +15,7 @@ from taskstack.tasks.posture import JointPosture
 
 __all__ = [
     "CollisionAvoidance",
+    "Coordinates",
     "JointLimits",
     "JointPosture",
     "JointVelocityLimits",

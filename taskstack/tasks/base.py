@@ -1,5 +1,6 @@
-"""The task base class: a subclass writes its dimension, Jacobian, drift and command; the base binds
-names, validates shapes and forms the compensated command the engine needs.
+"""The task base class: a subclass writes its Jacobian, its drift and its command (or only its
+error, and the base derives a PD command); the base binds names, validates shapes and forms the
+compensated command the engine needs.
 
 A task's coordinates x (dimension m) obey ``ẍ = J q̈ + J̇ q̇``. Its *command* is the desired unit-mass
 task acceleration f* (m,); the base derives the compensated command of spec §1, eq. (4)::
@@ -8,11 +9,14 @@ task acceleration f* (m,); the base derives the compensated command of spec §1,
 
 so that ``J A⁻¹ τ = f̂`` is exactly "task k accelerates at f*" under torque τ.
 
-Write a task::
+Write a task (a complete one: ``plugins/template/taskstack_template/task.py``)::
 
     class Height(Task):
         '''Height of a frame above the floor, m.'''
         dim = 1
+        def __init__(self, frame, height, *, name=None):
+            self.frame, self.height = frame, height   # before super().__init__: default_name reads them
+            super().__init__(name=name)
         def on_bind(self, model):          # resolve names once
             self._fid = model.frame_id(self.frame)
         def frames(self):                  # frames read each tick
@@ -21,8 +25,13 @@ Write a task::
             return state.frame(self._fid).jacobian_in_world[2:3]
         def drift(self, state):            # J̇ q̇ (m,)
             return state.frame(self._fid).drift_in_world[2:3]
-        def command(self, state, t):       # f* (m,)
-            ...
+        def error(self, state, t):         # target − actual (m,): f* = kp e − kv J q̇ derived
+            return np.array([self.height - state.frame(self._fid).position_in_world[2]])
+
+Optional: ``command`` (f* itself, instead of the derived PD law), ``activation``, ``coordinates``
+(x and x_d for logs), ``example`` (required to register the class: the conformance kit checks it),
+and, for a task with a target, ``has_target`` / ``set_target_from_configuration``, through which a
+Controller captures a target left unset when the task enters its stack (:meth:`TaskBase.on_insert`).
 """
 
 from __future__ import annotations
@@ -31,12 +40,30 @@ from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from taskstack._checks import as_activation, as_array
 from taskstack.dynamics import DynamicsState, ModelInfo
-from taskstack.errors import ShapeError, TaskError
+from taskstack.errors import ShapeError, TargetError, TaskError
+from taskstack.validation import as_activation, as_array, as_gain
 
-__all__ = ["Task", "TaskBase", "TaskEvaluation", "TaskGroup", "TaskPart"]
+#: Gains of the PD command a Task derives from its error: kp 1/s², kv 1/s (ω = 20 rad/s,
+#: critically damped; the built-in tasks' defaults too).
+DEFAULT_KP = 400.0
+DEFAULT_KV = 40.0
+
+
+class Coordinates(NamedTuple):
+    """A task's coordinates at one tick, for logs and plots.
+
+    Attributes:
+        actual: x, a flat array (k,) in the task's units.
+        desired: x_d at this tick (k,), or None.
+        units: the unit of each entry ("m", "rad", ...), or () if unknown.
+    """
+
+    actual: np.ndarray
+    desired: np.ndarray | None = None
+    units: tuple[str, ...] = ()
 
 
 class TaskEvaluation(NamedTuple):
@@ -111,19 +138,48 @@ class TaskBase(ABC):
 
     @classmethod
     def example(cls, model: ModelInfo) -> TaskBase:
-        """A valid instance for ``model`` whose target holds at its first tick, through which the
-        conformance kit (:func:`taskstack.testing.check_task`) checks the class. A registered task
-        class must override this."""
+        """A valid instance for ``model`` (a target left unset holds where it enters the stack),
+        through which the conformance kit (:func:`taskstack.testing.check_task`) checks the class.
+        A registered task class must override this."""
         raise TaskError(
             f"task class {cls.__name__} defines no example(model); registered tasks must, so that "
             "the conformance kit (taskstack.testing.check_task) can check them: add\n"
             "    @classmethod\n    def example(cls, model):\n"
-            "        return cls(...)  # valid for the robot model, its target held at the first tick"
+            "        return cls(...)  # valid for the robot model (an unset target holds where it enters)"
         )
 
     def default_name(self) -> str:
         """The name used when none is given: the class name in lower case."""
         return type(self).__name__.lower()
+
+    # -- targets --------------------------------------------------------------------------------
+    @property
+    def has_target(self) -> bool:
+        """Whether the task has what it needs to be evaluated: False for a task whose target is
+        not set yet (a Controller then calls :meth:`set_target_from_configuration` when the task
+        enters its stack). True for tasks without targets."""
+        return True
+
+    def set_target_from_configuration(self, state: DynamicsState) -> None:
+        """Set the target to what the task measures at ``state`` (hold it there): e.g. the frame's
+        pose at ``state`` for a frame task. ``state``: a DynamicsState holding the task's frames,
+        as from :meth:`taskstack.controller.Controller.state`. Tasks without a target raise."""
+        raise TaskError(
+            f"task {self.name!r} ({type(self).__name__}) has no target to set from a configuration"
+        )
+
+    def no_target(self) -> TargetError:
+        """The error to raise when the task is evaluated without a target: it names the task
+        and the ways to give one."""
+        return TargetError.missing(f"task {self.name!r} ({type(self).__name__})")
+
+    def on_insert(self, state: DynamicsState, t: float) -> None:
+        """Called by the Controller once per insertion, at the first tick the task is in its stack
+        (activation ramp above 0), with that tick's state and time (s): a target left unset is
+        captured here, so that the task holds where it enters. Override to reset other state
+        (call ``super().on_insert(state, t)``)."""
+        if not self.has_target:
+            self.set_target_from_configuration(state)
 
     # -- binding --------------------------------------------------------------------------------
     def bind(self, model: ModelInfo) -> None:
@@ -208,13 +264,36 @@ class TaskBase(ABC):
 
 
 class Task(TaskBase):
-    """One block. Subclasses set ``dim`` and write ``jacobian``, ``drift`` and ``command``;
-    optionally ``on_bind`` (resolve names), ``frames`` (frames read), ``activation``, ``error``,
-    ``coordinates`` and ``desired_coordinates`` (x and x_d, for logs) and ``example``.
+    """One block. Subclasses set ``dim`` and write ``jacobian``, ``drift`` and either ``command``
+    (f*) or ``error`` (target − actual; the base then commands ``f* = kp ⊙ e − kv ⊙ J q̇`` with the
+    task's ``kp``, ``kv``). Optional: ``on_bind`` (resolve names), ``frames`` (frames read),
+    ``activation``, ``coordinates`` (logged x and x_d) and ``example``.
     """
 
     #: Task dimension m (a class attribute or a property).
     dim: int
+    #: Gains of the derived PD command (used only when ``command`` is not written): scalars or
+    #: (dim,), kp in 1/s², kv in 1/s; checked when the task is bound.
+    kp: ArrayLike = DEFAULT_KP
+    kv: ArrayLike = DEFAULT_KV
+
+    _derived_gains: tuple[ArrayLike, ArrayLike, np.ndarray, np.ndarray] | None = None
+
+    def __init__(self, *, name: str | None = None) -> None:
+        cls = type(self)
+        writes_command = cls.command is not Task.command
+        if not writes_command and cls.error is Task.error:
+            raise TaskError(
+                f"task class {cls.__name__} writes neither command(state, t) (the desired task "
+                "acceleration f*) nor error(state, t) (target − actual, from which the base "
+                "derives f* = kp e − kv J q̇): write one of them"
+            )
+        if not writes_command and cls.velocity_level:
+            raise TaskError(
+                f"task class {cls.__name__} is velocity-level: write command(state, t) (the base "
+                "derives a PD command only for position-level tasks)"
+            )
+        super().__init__(name=name)
 
     # -- what a subclass writes ------------------------------------------------------------------
     @abstractmethod
@@ -225,51 +304,69 @@ class Task(TaskBase):
     def drift(self, state: DynamicsState) -> np.ndarray:
         """J̇ q̇ (m,), the task acceleration at q̈ = 0."""
 
-    @abstractmethod
     def command(self, state: DynamicsState, t: float) -> np.ndarray:
-        """Desired task acceleration f* (m,) at time t, s."""
+        """Desired task acceleration f* (m,) at time t, s. Unless overridden, the PD law on the
+        error: ``kp ⊙ e − kv ⊙ J q̇``."""
+        return self._pd(self.error(state, t), self.jacobian(state), state)
 
     def activation(self, state: DynamicsState, t: float) -> float:
         """The task's own activation h in [0, 1]; 1 unless the task fades itself."""
         return 1.0
 
     def error(self, state: DynamicsState, t: float) -> np.ndarray | None:
-        """Task error (target − actual) (m,) for logs and metrics; None if not defined."""
+        """Task error (target − actual) (m,): logged, summarised, and the source of the derived
+        command; None if not defined (then ``command`` must be written)."""
         return None
 
-    def coordinates(self, state: DynamicsState) -> np.ndarray | None:
-        """The task coordinates x as a flat array, for logs and plots; None if not defined."""
+    def coordinates(self, state: DynamicsState, t: float) -> Coordinates | None:
+        """The task's coordinates x, their desired value and units, for logs and plots; None
+        (the default) logs none."""
         return None
-
-    def desired_coordinates(self, state: DynamicsState, t: float) -> np.ndarray | None:
-        """x_d at time t, same shape as ``coordinates``; None if not defined."""
-        return None
-
-    def coordinate_units(self) -> tuple[str, ...]:
-        """The unit of each entry of ``coordinates`` ("m", "rad", ...), for plots; () if unknown."""
-        return ()
 
     # -- derived --------------------------------------------------------------------------------
+    def bind(self, model: ModelInfo) -> None:
+        super().bind(model)
+        self._derived_gains = None
+        if type(self).command is Task.command:  # the derived PD law: its gains checked once
+            self._gains()
+
     def evaluate(self, state: DynamicsState, t: float) -> TaskEvaluation:
         """Jacobian, drift, command, compensated command, activation and error at this tick."""
         label = f"task {self.name!r} ({type(self).__name__})"
         n = self.model.nv  # TaskError if not bound
         jacobian = self._checked(f"{label} jacobian", self.jacobian(state), (self.dim, n))
-        parts = (
-            jacobian,
-            self.drift(state),
-            self.command(state, t),
-            self.activation(state, t),
-            self.error(state, t),
-            self.coordinates(state),
-            self.desired_coordinates(state, t),
-            self.coordinate_units(),
-        )
+        error = self.error(state, t)
+        if type(self).command is Task.command:
+            command = self._pd(error, jacobian, state)
+        else:
+            command = self.command(state, t)
+        coordinates = self.coordinates(state, t)
+        x, x_desired, units = (None, None, ()) if coordinates is None else coordinates
+        parts = (jacobian, self.drift(state), command, self.activation(state, t), error, x,
+                 x_desired, units)  # fmt: skip
         return self._evaluation(label, state, parts)
 
     def evaluate_parts(self, state: DynamicsState, t: float) -> list[tuple[str, TaskEvaluation]]:
         """One block, named as the task."""
         return [(self.name, self.evaluate(state, t))]
+
+    def _pd(self, error: object, jacobian: np.ndarray, state: DynamicsState) -> np.ndarray:
+        """``kp ⊙ e − kv ⊙ J q̇`` (m,)."""
+        if error is None:
+            raise TaskError(f"task {self.name!r}: error(state, t) returned None")
+        error = self._checked(f"task {self.name!r} error", error, (self.dim,))
+        kp, kv = self._gains()
+        return kp * error - kv * (jacobian @ state.dq)
+
+    def _gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(kp, kv) as checked (dim,) arrays, converted again only when ``kp`` or ``kv`` is set."""
+        cache = self._derived_gains
+        if cache is None or cache[0] is not self.kp or cache[1] is not self.kv:
+            label = f"task {self.name!r}"
+            cache = (self.kp, self.kv, as_gain(f"{label} kp", self.kp, self.dim),
+                     as_gain(f"{label} kv", self.kv, self.dim))  # fmt: skip
+            self._derived_gains = cache
+        return cache[2], cache[3]
 
 
 class TaskPart(NamedTuple):

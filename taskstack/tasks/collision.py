@@ -31,7 +31,6 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from taskstack._checks import as_positive
 from taskstack.activation import distance_activation
 from taskstack.collision import (
     SMOOTHING,
@@ -49,6 +48,7 @@ from taskstack.dynamics import DynamicsState, ModelInfo, read_only
 from taskstack.errors import TaskError, ValueRangeError
 from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
+from taskstack.validation import as_positive
 
 __all__ = ["CollisionAvoidance"]
 

@@ -13,14 +13,14 @@ from abc import abstractmethod
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from taskstack.dynamics import DynamicsState, FrameState, ModelInfo
 from taskstack.errors import TaskError
-from taskstack.references import ReferenceSample
-from taskstack.tasks.base import Task
-from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV, Tracking, gain
-
-__all__ = ["Orientation", "Pose", "Position", "check_rotation", "rotation_error"]
+from taskstack.references import ReferenceSample, Target
+from taskstack.tasks.base import DEFAULT_KP, DEFAULT_KV, Coordinates, Task
+from taskstack.tasks.tracking import Tracking
+from taskstack.validation import as_gain
 
 
 def rotation_error(rotation_target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -88,10 +88,11 @@ class _TrackedFrameTask(_FrameTask):
     """
 
     tracking: Tracking
+    _units: tuple[str, ...]
 
     @abstractmethod
     def _measured(self, frame: FrameState) -> np.ndarray:
-        """The current value of the tracked quantity (held when no target is given)."""
+        """The current value of the tracked quantity (what a held target holds)."""
 
     @abstractmethod
     def _difference(self, target: np.ndarray, frame: FrameState) -> np.ndarray:
@@ -101,7 +102,7 @@ class _TrackedFrameTask(_FrameTask):
         memo = getattr(self, "_memo", None)
         if memo is None or memo[0] is not state or memo[1] != t:
             frame = state.frame(self._frame_id)
-            sample = self.tracking.sample(t, self._measured(frame))
+            sample = self.tracking.sample(t)
             memo = (state, t, self._difference(sample.value, frame), sample)
             self._memo = memo  # holds the state: no id reuse, freed at the next tick
         return memo[2], memo[3]
@@ -110,18 +111,28 @@ class _TrackedFrameTask(_FrameTask):
         """The target value at ``t`` (position (3,), m, or rotation (3, 3)), world axes."""
         return self._tracked(state, t)[1].value
 
-    def set_target(self, target: object) -> None:
-        """New target: a value, a Reference, a callable ``t -> value``, or None (hold)."""
+    def set_target(self, target: Target) -> None:
+        """New target: a value, a Reference, a callable ``t -> value``, or None (none: the task
+        holds where it is when it next enters a Controller's stack)."""
         self.tracking.set_target(target)
+        self._memo = None
+
+    @property
+    def has_target(self) -> bool:
+        return self.tracking.has_target
+
+    def set_target_from_configuration(self, state: DynamicsState) -> None:
+        """Hold the frame's current value at ``state`` as the target."""
+        self.tracking.hold(self._measured(state.frame(self.model.frame_id(self.frame))))
+        self._memo = None
 
     def error(self, state: DynamicsState, t: float) -> np.ndarray:
         return self._tracked(state, t)[0]
 
-    def coordinates(self, state: DynamicsState) -> np.ndarray:
-        return self._as_coordinates(self._measured(state.frame(self._frame_id)))
-
-    def desired_coordinates(self, state: DynamicsState, t: float) -> np.ndarray:
-        return self._as_coordinates(self._tracked(state, t)[1].value)
+    def coordinates(self, state: DynamicsState, t: float) -> Coordinates:
+        actual = self._as_coordinates(self._measured(state.frame(self._frame_id)))
+        desired = self._as_coordinates(self._tracked(state, t)[1].value)
+        return Coordinates(actual, desired, self._units)
 
     def _as_coordinates(self, value: np.ndarray) -> np.ndarray:
         """x from a measured or target value (a position as is)."""
@@ -138,25 +149,28 @@ class Position(_TrackedFrameTask):
 
     Args:
         frame: frame name.
-        target: position in world (3,), m; a Reference or callable ``t -> (3,)``; None holds the
-            position of the first tick the task is evaluated.
+        target: position in world (3,), m; a Reference or callable ``t -> (3,)``; None: the
+            position where the task enters a Controller's stack is held (or call
+            ``set_target`` / ``set_target_from_configuration``).
         kp: position gain, scalar or (3,), 1/s².
         kv: velocity gain, scalar or (3,), 1/s.
-        feedforward: add the reference's velocity and acceleration (ẋ_d, ẍ_d).
+        feedforward: add the reference's velocity and acceleration (ẋ_d, ẍ_d); False is the
+            paper's law (43), ``kp (x_d − x) − kv ẋ``, which trails a moving target.
         singular: fade the task's near-singular directions (spec §6) with thresholds derived
             from the robot (:mod:`taskstack.singularity`); False inverts them as they come.
     """
 
     dim = 3
     _rows = slice(0, 3)
+    _units = ("m", "m", "m")
 
     def __init__(
         self,
         frame: str,
-        target: object = None,
+        target: Target = None,
         *,
-        kp: object = DEFAULT_KP,
-        kv: object = DEFAULT_KV,
+        kp: ArrayLike = DEFAULT_KP,
+        kv: ArrayLike = DEFAULT_KV,
         feedforward: bool = True,
         singular: bool = True,
         name: str | None = None,
@@ -167,9 +181,6 @@ class Position(_TrackedFrameTask):
 
     def default_name(self) -> str:
         return f"position:{self.frame}"
-
-    def coordinate_units(self) -> tuple[str, ...]:
-        return ("m", "m", "m")
 
     def _measured(self, frame: FrameState) -> np.ndarray:
         return frame.position_in_world
@@ -185,8 +196,8 @@ class Orientation(_TrackedFrameTask):
         frame: frame name.
         target: rotation matrix frame → world (3, 3); a Reference (e.g.
             :class:`~taskstack.references.RotationMinimumJerk`) or callable ``t -> (3, 3)`` whose
-            velocity / acceleration are the angular velocity / acceleration in world axes; None holds
-            the orientation of the first tick the task is evaluated.
+            velocity / acceleration are the angular velocity / acceleration in world axes; None:
+            the orientation where the task enters a Controller's stack is held.
         kp: position gain, scalar or (3,), 1/s².
         kv: velocity gain, scalar or (3,), 1/s.
         feedforward: add the reference's angular velocity and acceleration.
@@ -195,14 +206,15 @@ class Orientation(_TrackedFrameTask):
 
     dim = 3
     _rows = slice(3, 6)
+    _units = ("rad", "rad", "rad")
 
     def __init__(
         self,
         frame: str,
-        target: object = None,
+        target: Target = None,
         *,
-        kp: object = DEFAULT_KP,
-        kv: object = DEFAULT_KV,
+        kp: ArrayLike = DEFAULT_KP,
+        kv: ArrayLike = DEFAULT_KV,
         feedforward: bool = True,
         singular: bool = True,
         name: str | None = None,
@@ -223,8 +235,10 @@ class Orientation(_TrackedFrameTask):
     def default_name(self) -> str:
         return f"orientation:{self.frame}"
 
-    def coordinate_units(self) -> tuple[str, ...]:
-        return ("rad", "rad", "rad")
+    def on_insert(self, state: DynamicsState, t: float) -> None:
+        """Capture an unset target, and take the orientation here as the logs' origin."""
+        super().on_insert(state, t)
+        self._coordinate_origin = np.array(state.frame(self._frame_id).rotation_in_world)
 
     def _measured(self, frame: FrameState) -> np.ndarray:
         return frame.rotation_in_world
@@ -234,7 +248,8 @@ class Orientation(_TrackedFrameTask):
 
     def _as_coordinates(self, value: np.ndarray) -> np.ndarray:
         """x of an orientation, for logs: the rotation vector of R R₀ᵀ (3,), rad, world axes, with
-        R₀ the orientation at the first tick: continuous (no 2π wrap) while within π of R₀."""
+        R₀ the orientation where the task entered the stack (or was first logged): continuous
+        (no 2π wrap) while within π of R₀."""
         if self._coordinate_origin is None:
             self._coordinate_origin = np.array(value)
         return rotation_error(value, self._coordinate_origin)
@@ -260,17 +275,18 @@ class Pose(_FrameTask):
     def __init__(
         self,
         frame: str,
-        position: object = None,
-        rotation: object = None,
+        position: Target = None,
+        rotation: Target = None,
         *,
-        kp: object = DEFAULT_KP,
-        kv: object = DEFAULT_KV,
+        kp: ArrayLike = DEFAULT_KP,
+        kv: ArrayLike = DEFAULT_KV,
         feedforward: bool = True,
         singular: bool = True,
         name: str | None = None,
     ) -> None:
         super().__init__(frame, name=name, singular=singular)
-        kp6, kv6 = gain(f"task {self.name!r} kp", kp, 6), gain(f"task {self.name!r} kv", kv, 6)
+        kp6 = as_gain(f"task {self.name!r} kp", kp, 6)
+        kv6 = as_gain(f"task {self.name!r} kv", kv, 6)
         self.position = Position(frame, position, kp=kp6[:3], kv=kv6[:3], feedforward=feedforward)
         self.orientation = Orientation(
             frame, rotation, kp=kp6[3:], kv=kv6[3:], feedforward=feedforward
@@ -290,24 +306,31 @@ class Pose(_FrameTask):
     def error(self, state: DynamicsState, t: float) -> np.ndarray:
         return np.concatenate([self.position.error(state, t), self.orientation.error(state, t)])
 
-    def coordinate_units(self) -> tuple[str, ...]:
-        return self.position.coordinate_units() + self.orientation.coordinate_units()
-
-    def coordinates(self, state: DynamicsState) -> np.ndarray:
-        """[position (3,), m; rotation vector log(R) (3,), rad], world axes."""
-        return np.concatenate(
-            [self.position.coordinates(state), self.orientation.coordinates(state)]
+    def coordinates(self, state: DynamicsState, t: float) -> Coordinates:
+        """[position (3,), m; rotation vector (3,), rad], world axes (as Position, Orientation)."""
+        position = self.position.coordinates(state, t)
+        rotation = self.orientation.coordinates(state, t)
+        return Coordinates(
+            np.concatenate([position.actual, rotation.actual]),
+            np.concatenate([position.desired, rotation.desired]),  # type: ignore[list-item]
+            position.units + rotation.units,
         )
 
-    def desired_coordinates(self, state: DynamicsState, t: float) -> np.ndarray:
-        return np.concatenate(
-            [
-                self.position.desired_coordinates(state, t),
-                self.orientation.desired_coordinates(state, t),
-            ]
-        )
+    @property
+    def has_target(self) -> bool:
+        return self.position.has_target and self.orientation.has_target
 
-    def set_target(self, position: object = None, rotation: object = None) -> None:
+    def set_target_from_configuration(self, state: DynamicsState) -> None:
+        """Hold the frame's current position and orientation at ``state``."""
+        self.position.set_target_from_configuration(state)
+        self.orientation.set_target_from_configuration(state)
+
+    def on_insert(self, state: DynamicsState, t: float) -> None:
+        """Each of position and orientation captures its own target if unset."""
+        self.position.on_insert(state, t)
+        self.orientation.on_insert(state, t)
+
+    def set_target(self, position: Target = None, rotation: Target = None) -> None:
         """New position and/or rotation target; an argument left None keeps its current target."""
         if position is not None:
             self.position.set_target(position)

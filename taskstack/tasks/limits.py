@@ -15,22 +15,23 @@ into a singular configuration from spinning its joints past their limits.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from taskstack._checks import as_array, as_positive
 from taskstack.dynamics import DynamicsState, ModelInfo, read_only
-from taskstack.errors import ShapeError, TaskError, ValueRangeError
+from taskstack.errors import ValueRangeError
 from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
+from taskstack.validation import PerJoint, as_joint_names, as_positive, per_joint
 
-__all__ = ["JointLimits", "JointVelocityLimits", "Limits", "per_joint"]
+__all__ = ["JointLimits", "JointVelocityLimits", "Limits"]
 
 #: The paper's buffer width, rad.
 DEFAULT_BUFFER = 0.15
 
-Limits = float | Sequence[float] | Mapping[str, float] | None
+#: Limits, buffers, influences: per joint (taskstack.validation.PerJoint).
+Limits = PerJoint
 
 
 class JointLimits(TaskGroup):
@@ -58,7 +59,7 @@ class JointLimits(TaskGroup):
         kv: float = DEFAULT_KV,
         name: str | None = None,
     ) -> None:
-        joints = _joint_names(joints)
+        joints = as_joint_names(joints)
         super().__init__(name=name)
         self._lower_spec, self._upper_spec, self._buffer_spec = lower, upper, buffer
         self.joints = joints
@@ -153,7 +154,7 @@ class JointVelocityLimits(TaskGroup):
         name: str | None = None,
     ) -> None:
         super().__init__(name=name)
-        self.joints = _joint_names(joints)
+        self.joints = as_joint_names(joints)
         self._limits_spec = limits
         self.fraction = as_positive("fraction", fraction)
         if not self.fraction < 1.0:
@@ -224,40 +225,3 @@ def _joint_parts(
         )
         for j, (name, row) in enumerate(zip(names, rows, strict=True))
     ]
-
-
-def _joint_names(joints: Sequence[str] | None) -> tuple[str, ...] | None:
-    """``joints`` checked: None, or a sequence of distinct joint names."""
-    if joints is not None and (
-        isinstance(joints, str)
-        or not isinstance(joints, Sequence)
-        or not all(isinstance(j, str) for j in joints)
-        or len(set(joints)) != len(joints)
-    ):
-        raise TaskError(
-            "joints must be a sequence of distinct joint names (or None: every joint), "
-            f"got {joints!r}"
-        )
-    return None if joints is None else tuple(joints)
-
-
-def per_joint(what: str, spec: Limits, model: ModelInfo, default: np.ndarray) -> np.ndarray:
-    """A per-joint array (n,) from None (``default``), a scalar, a sequence in joint order, or a
-    mapping joint name → value (the other joints keep ``default``); finite values only."""
-    n = model.nv
-    values = np.array(default, dtype=float)
-    if spec is None:
-        return values
-    if isinstance(spec, Mapping):
-        for joint, value in spec.items():
-            values[model.joint_id(joint)] = float(as_array(f"{what}[{joint!r}]", value, ()))
-        return values
-    if np.ndim(spec) == 0:
-        return np.full(n, float(as_array(what, spec, ())))
-    try:
-        return as_array(what, spec, (n,)).copy()
-    except ShapeError:
-        raise ShapeError(
-            f"{what} must be a scalar, a mapping joint name → value, or a sequence of {n} values "
-            f"in the order {model.joint_names}; got {np.shape(spec)}"
-        ) from None

@@ -9,13 +9,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError
-from taskstack.tasks.base import Task
-from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV, Tracking
-
-__all__ = ["JointPosture"]
+from taskstack.references import Target
+from taskstack.tasks.base import DEFAULT_KP, DEFAULT_KV, Coordinates, Task
+from taskstack.tasks.tracking import Tracking
+from taskstack.validation import as_joint_names
 
 
 class JointPosture(Task):
@@ -23,7 +24,8 @@ class JointPosture(Task):
 
     Args:
         target: joint positions (m,), rad, in the order of ``joints``; a Reference or callable
-            ``t -> (m,)``; None holds the configuration of the first tick.
+            ``t -> (m,)``; None: the configuration where the task enters a Controller's stack is
+            held (or call ``set_target`` / ``set_target_from_configuration``).
         joints: joint names; None = every joint in model order.
         kp: position gain, scalar or (m,), 1/s².
         kv: velocity gain, scalar or (m,), 1/s.
@@ -32,23 +34,15 @@ class JointPosture(Task):
 
     def __init__(
         self,
-        target: object = None,
+        target: Target = None,
         *,
         joints: Sequence[str] | None = None,
-        kp: object = DEFAULT_KP,
-        kv: object = DEFAULT_KV,
+        kp: ArrayLike = DEFAULT_KP,
+        kv: ArrayLike = DEFAULT_KV,
         feedforward: bool = True,
         name: str | None = None,
     ) -> None:
-        if isinstance(joints, str):
-            raise TaskError(f"joints must be a sequence of joint names, got the string {joints!r}")
-        self.joints = None if joints is None else tuple(joints)
-        if self.joints is not None and (
-            not self.joints or len(set(self.joints)) != len(self.joints)
-        ):
-            raise TaskError(
-                f"joints must be a non-empty sequence without repeats, got {self.joints}"
-            )
+        self.joints = as_joint_names(joints)
         super().__init__(name=name)
         self._target, self._kp, self._kv, self._feedforward = target, kp, kv, feedforward
         self._indices = np.zeros(0, dtype=int)
@@ -74,6 +68,7 @@ class JointPosture(Task):
         names = self.joints if self.joints is not None else model.joint_names
         self._indices = np.array([model.joint_id(name) for name in names], dtype=int)
         self._selection = np.eye(model.nv)[self._indices]
+        self._units = ("rad",) * len(names)
         if self.tracking is None:  # all joints: the dimension is known now
             self.tracking = self._make_tracking(len(names))
 
@@ -88,12 +83,20 @@ class JointPosture(Task):
             label=f"task {self.name!r}",
         )
 
-    def set_target(self, target: object) -> None:
+    def set_target(self, target: Target) -> None:
         """New target (see the class docstring)."""
         if self.tracking is None:
             self._target = target
         else:
             self.tracking.set_target(target)
+
+    @property
+    def has_target(self) -> bool:
+        return self._target is not None if self.tracking is None else self.tracking.has_target
+
+    def set_target_from_configuration(self, state: DynamicsState) -> None:
+        """Hold the joints' positions at ``state``."""
+        self._tracking().hold(state.q[self._indices])
 
     def jacobian(self, state: DynamicsState) -> np.ndarray:
         return self._selection
@@ -103,24 +106,18 @@ class JointPosture(Task):
 
     def target(self, state: DynamicsState, t: float) -> np.ndarray:
         """The target joint positions (m,), rad, at ``t``."""
-        return self._tracking().sample(t, state.q[self._indices]).value
+        return self._tracking().sample(t).value
 
     def error(self, state: DynamicsState, t: float) -> np.ndarray:
         return self.target(state, t) - state.q[self._indices]
 
-    def coordinates(self, state: DynamicsState) -> np.ndarray:
-        return state.q[self._indices]
-
-    def coordinate_units(self) -> tuple[str, ...]:
-        return ("rad",) * len(self._indices)
-
-    def desired_coordinates(self, state: DynamicsState, t: float) -> np.ndarray:
-        return self.target(state, t)
+    def coordinates(self, state: DynamicsState, t: float) -> Coordinates:
+        return Coordinates(state.q[self._indices], self.target(state, t), self._units)
 
     def command(self, state: DynamicsState, t: float) -> np.ndarray:
         tracking = self._tracking()
         q = state.q[self._indices]
-        sample = tracking.sample(t, q)
+        sample = tracking.sample(t)
         return tracking.law(sample.value - q, state.dq[self._indices], sample)
 
     def _tracking(self) -> Tracking:

@@ -3,6 +3,10 @@
 ``f* = kp ⊙ e + kv ⊙ (ẋ_d − ẋ) + ẍ_d`` with e the task error (target − actual); without
 feed-forward, or for a constant target, ẋ_d = ẍ_d = 0 and this is the paper's law (43)
 ``f* = kp (x_d − x) − kv ẋ``. Defaults kp = 400, kv = 40 (ω = 20 rad/s, critically damped).
+
+A target is explicit: given at construction or by ``set_target``, or *held*, the current value
+captured by ``hold`` (what ``set_target_from_configuration`` and a Controller's insertion do).
+Sampling a tracking without a target raises :class:`~taskstack.errors.TargetError`.
 """
 
 from __future__ import annotations
@@ -10,33 +14,23 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from taskstack._checks import as_array
-from taskstack.errors import TaskstackError, ValueRangeError
-from taskstack.references import Constant, Reference, ReferenceSample, as_reference
+from taskstack.errors import TargetError, TaskstackError
+from taskstack.references import Constant, Reference, ReferenceSample, Target, as_reference
+from taskstack.validation import as_array, as_gain
 
 DEFAULT_KP = 400.0
 DEFAULT_KV = 40.0
-
-
-def gain(name: str, value: object, dim: int) -> np.ndarray:
-    """A gain given as a scalar or a (dim,) vector, as a non-negative (dim,) array."""
-    array = np.asarray(value, dtype=float)
-    if array.ndim == 0:
-        array = np.full(dim, float(array))
-    array = as_array(name, array, (dim,))
-    if np.any(array < 0):
-        raise ValueRangeError(f"{name} must be >= 0, got {array}")
-    return array
 
 
 class Tracking:
     """Target, gains and feed-forward of one tracked quantity; sampled at most once per tick.
 
     Args:
-        target: a value, a Reference, a callable ``t -> value | ReferenceSample``, or None (hold the
-            value the task has when it is first evaluated).
-        kp, kv: gains, scalar or (dim,).
+        target: a value, a Reference, a callable ``t -> value | ReferenceSample``, or None (none
+            yet: :meth:`hold` or :meth:`set_target` gives one).
+        kp, kv: gains, scalar or (dim,), 1/s² and 1/s.
         feedforward: use the reference's velocity and acceleration.
         dim: tangent dimension (velocities, errors).
         value_shape: shape of a target value ((3,) for a position, (3, 3) for a rotation).
@@ -46,9 +40,9 @@ class Tracking:
 
     def __init__(
         self,
-        target: object,
-        kp: object,
-        kv: object,
+        target: Target,
+        kp: ArrayLike,
+        kv: ArrayLike,
         feedforward: bool,
         dim: int,
         value_shape: tuple[int, ...],
@@ -56,8 +50,8 @@ class Tracking:
         label: str,
         check: Callable[[np.ndarray], None] | None = None,
     ) -> None:
-        self.kp = gain(f"{label} kp", kp, dim)
-        self.kv = gain(f"{label} kv", kv, dim)
+        self.kp = as_gain(f"{label} kp", kp, dim)
+        self.kv = as_gain(f"{label} kv", kv, dim)
         self.feedforward = bool(feedforward)
         self._dim = dim
         self._value_shape = value_shape
@@ -67,27 +61,33 @@ class Tracking:
         self._check = check
         self.set_target(target)
 
-    def set_target(self, target: object) -> None:
-        """A new target (see the class docstring); a constant is validated at once."""
+    @property
+    def has_target(self) -> bool:
+        """Whether a target is set (given, or held)."""
+        return self._reference is not None
+
+    def set_target(self, target: Target) -> None:
+        """A new target (see the class docstring; None: none); a constant is validated at once."""
         reference = as_reference(target)
+        self._constant: ReferenceSample | None = None  # a constant target, sampled once
         if isinstance(reference, Constant):
-            reference = Constant(self._value(reference.value))
+            value = np.array(self._value(reference.value))  # a copy: the caller's stays writable
+            value.setflags(write=False)
+            reference = Constant(value)
+            self._constant = ReferenceSample(value, self._zero, self._zero)
         self._reference: Reference | None = reference
         self._cache: tuple[float, ReferenceSample] | None = None
-        self._constant: ReferenceSample | None = None  # a held target: sampled once, for good
 
-    def sample(self, t: float, current: np.ndarray) -> ReferenceSample:
-        """The reference at ``t``; the first call with no target holds ``current``."""
+    def hold(self, value: ArrayLike) -> None:
+        """Hold ``value`` (a copy) as a constant target."""
+        self.set_target(np.array(value, dtype=float))
+
+    def sample(self, t: float) -> ReferenceSample:
+        """The reference at ``t``, s; TargetError when no target is set."""
         if self._constant is not None:
             return self._constant
         if self._reference is None:
-            self._reference = Constant(self._value(np.array(current, dtype=float)))
-        if isinstance(self._reference, Constant):  # validated when set: no per-tick checks
-            zero, value = np.zeros(self._dim), np.array(self._reference.value)
-            for array in (zero, value):
-                array.setflags(write=False)
-            self._constant = ReferenceSample(value, zero, zero)
-            return self._constant
+            raise TargetError.missing(self._label)
         if self._cache is None or self._cache[0] != t:
             raw = self._reference.sample(t)
             self._cache = (

@@ -1,8 +1,9 @@
 """The checks of :mod:`taskstack.testing`: a task class, a robot description, a simulator.
 
 Tasks are checked on their ``example(model)`` at random states (``random_state``: inside 80 % of
-each joint's range, ~1 rad/s per joint). Around the target the example holds (a task holds what
-it sees at its first tick), the error is ``target − x``, so ``J v = −d(error)/ds`` along
+each joint's range, ~1 rad/s per joint), entered at each state as a Controller enters a task
+(``on_insert``: a target left unset holds the value there). Around that target the error is
+``target − x``, so ``J v = −d(error)/ds`` along
 ``q + s v`` (along ``q̇ + s v`` for a velocity-level task), and the drift is
 ``d/ds J(q + s q̇) q̇``: both are compared with central differences.
 """
@@ -124,9 +125,9 @@ def check_task(
 
     At each random state, per block: J (m, n), drift and command (m,) finite, activation in
     [0, 1]; the evaluation a pure function of (state, t); ``f̂ = f* + J A⁻¹(b + g) − J̇q̇`` where
-    h > 0 (none where h = 0); an error, zero at the first tick for a one-block task (the example
-    holds its target); J and the drift against central differences (to ``tolerance``); the
-    activation continuous along a path. Raises ConformanceError naming the failure."""
+    h > 0 (none where h = 0); an error, zero at the first tick for a one-block task (entered
+    there: an unset target holds); J and the drift against central differences (to
+    ``tolerance``); the activation continuous along a path. Raises ConformanceError naming the failure."""
     cls = registry().tasks.get_obj(task) if isinstance(task, str) else task
     label = cls.__name__ if isinstance(cls, type) else repr(cls)
     if not (isinstance(cls, type) and issubclass(cls, TaskBase)):
@@ -144,7 +145,7 @@ def check_task(
     if example.__func__ is TaskBase.__dict__["example"].__func__:
         raise ConformanceError(
             f"{where}: {label} defines no example(model); add a classmethod returning a valid "
-            "instance for the robot model (its targets held at the first tick), e.g.\n"
+            "instance for the robot model (a target left unset holds where it enters), e.g.\n"
             f"    @classmethod\n    def example(cls, model):\n        return cls(...)"
         )
     rng = np.random.default_rng(seed)
@@ -157,6 +158,7 @@ def check_task(
         q, dq = random_state(rng, model)
         frames = _frames(instance, model, where)
         state = backend.compute(q, dq, frames)
+        _insert(instance, state, where)
         parts = _evaluate(instance, state, where)
         if isinstance(instance, Task):
             names = [p for p, _ in parts]
@@ -179,7 +181,8 @@ def check_task(
                     err < 1e-12,
                     where,
                     f"block {part!r}: error {err:.3g} at the first tick; "
-                    "example() must hold the task's current value as its target",
+                    "example() must leave its target unset (held where it enters the stack) "
+                    "or set it to the value at the first state",
                 )
         j, d = _finite_differences(instance, backend, q, dq, frames, parts, rng, tolerance, where)
         worst_jacobian, worst_drift = max(worst_jacobian, j), max(worst_drift, d)
@@ -297,6 +300,17 @@ def _frames(task: TaskBase, model: ModelInfo, where: str) -> tuple[int, ...]:
     ]
     _expect(not bad, where, f"frames() returned {bad}, not frame ids (model.frame_id(name))")
     return frames
+
+
+def _insert(task: TaskBase, state: DynamicsState, where: str) -> None:
+    """Enter the task at ``state`` as a Controller would; it must then have its target."""
+    task.on_insert(state, 0.0)
+    _expect(
+        task.has_target,
+        where,
+        "has_target is still False after on_insert(state, t): set_target_from_configuration "
+        "must set the target (or on_insert, if overridden, call super().on_insert(state, t))",
+    )
 
 
 def _evaluate(task: TaskBase, state: DynamicsState, where: str) -> list[tuple[str, TaskEvaluation]]:

@@ -35,11 +35,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from taskstack.dynamics import DynamicsState, ModelInfo
-from taskstack.errors import NonFiniteError, ShapeError, TaskError, ValueRangeError
+from taskstack.dynamics import DynamicsState, ModelInfo, read_only
+from taskstack.errors import ShapeError, ValueRangeError
 from taskstack.tasks import TaskBase, TaskGroup, TaskPart
-from taskstack.tasks.limits import Limits, per_joint
+from taskstack.validation import (
+    PerJoint,
+    as_array,
+    as_in_interval,
+    as_joint_names,
+    as_positive,
+    per_joint,
+)
 
 __all__ = [
     "DEFAULT_CLAMP_RATIO",
@@ -56,15 +64,12 @@ DEFAULT_INFLUENCE = 0.08
 #: ρ_min / ρ₀: the distance to a limit is clamped to at least ρ_min (see the module docstring).
 DEFAULT_CLAMP_RATIO = 0.1
 
-#: Per-joint values, rad: None (the default), a scalar for every joint, a sequence in joint order,
-#: or a mapping joint name → value.
-
 
 def repulsive_acceleration(
-    q: object,
-    lower: object,
-    upper: object,
-    influence: object = DEFAULT_INFLUENCE,
+    q: ArrayLike,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    influence: ArrayLike = DEFAULT_INFLUENCE,
     *,
     eta: float = DEFAULT_ETA,
     clamp_ratio: float = DEFAULT_CLAMP_RATIO,
@@ -78,7 +83,7 @@ def repulsive_acceleration(
         clamp_ratio: ρ_min / ρ₀ in (0, 1).
     """
     labels, values = ("q", "lower", "upper", "influence"), (q, lower, upper, influence)
-    arrays = [_finite(label, value) for label, value in zip(labels, values, strict=True)]
+    arrays = [as_array(label, value) for label, value in zip(labels, values, strict=True)]
     try:
         q, lower, upper, rho0 = np.broadcast_arrays(*arrays)
     except ValueError:
@@ -86,7 +91,7 @@ def repulsive_acceleration(
         raise ShapeError(
             f"q, lower, upper and influence must broadcast together, got {shapes}"
         ) from None
-    eta, clamp_ratio = _gain(eta), _ratio(clamp_ratio)
+    eta, clamp_ratio = _eta(eta), _clamp_ratio(clamp_ratio)
     if np.any(lower >= upper):
         raise ValueRangeError(
             f"lower limits must lie below the upper ones, got {lower} and {upper}"
@@ -123,23 +128,19 @@ class PotentialFieldLimits(TaskGroup):
     def __init__(
         self,
         *,
-        lower: Limits = None,
-        upper: Limits = None,
-        influence: Limits = DEFAULT_INFLUENCE,
+        lower: PerJoint = None,
+        upper: PerJoint = None,
+        influence: PerJoint = DEFAULT_INFLUENCE,
         eta: float = DEFAULT_ETA,
         clamp_ratio: float = DEFAULT_CLAMP_RATIO,
         joints: Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
-        if isinstance(joints, str):
-            raise TaskError(f"joints must be a sequence of joint names, got the string {joints!r}")
-        if joints is not None and (not joints or len(set(joints)) != len(joints)):
-            raise TaskError(f"joints must be a non-empty sequence without repeats, got {joints!r}")
+        self.joints = as_joint_names(joints)
         super().__init__(name=name)
         self._lower_spec, self._upper_spec, self._influence_spec = lower, upper, influence
-        self.joints = None if joints is None else tuple(joints)
-        self.eta = _gain(eta)
-        self.clamp_ratio = _ratio(clamp_ratio)
+        self.eta = _eta(eta)
+        self.clamp_ratio = _clamp_ratio(clamp_ratio)
 
     @classmethod
     def example(cls, model: ModelInfo) -> TaskBase:
@@ -184,14 +185,14 @@ class PotentialFieldLimits(TaskGroup):
         self.lower, self.upper, self.influence = lower, upper, influence
         self._indices, self._names = indices, tuple(names)
         self._guarded = (lower[indices], upper[indices], influence[indices])
-        self._rows = _read_only(np.eye(n))
+        self._rows = read_only(np.eye(n))
         self._idle = TaskPart(
             name="none",
-            jacobian=_read_only(np.zeros((1, n))),
-            drift=_read_only(np.zeros(1)),
-            command=_read_only(np.zeros(1)),
+            jacobian=read_only(np.zeros((1, n))),
+            drift=read_only(np.zeros(1)),
+            command=read_only(np.zeros(1)),
             activation=0.0,
-            error=_read_only(np.zeros(1)),
+            error=read_only(np.zeros(1)),
         )
 
     def parts(self, state: DynamicsState, t: float) -> list[TaskPart]:
@@ -237,37 +238,9 @@ def _field(
     return f, in_range, edge
 
 
-def _finite(what: str, value: object) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{what} must be a number or an array of numbers, got {value!r}") from None
-    if not np.all(np.isfinite(array)):
-        raise NonFiniteError(f"{what} must be finite, got {value!r}")
-    return array
+def _eta(eta: float) -> float:
+    return as_positive("eta (η, rad⁴/s²)", eta)
 
 
-def _scalar(what: str, value: object) -> float:
-    array = _finite(what, value)
-    if array.ndim != 0:
-        raise ShapeError(f"{what} must be a single number, got shape {array.shape}")
-    return float(array)
-
-
-def _gain(eta: object) -> float:
-    value = _scalar("eta", eta)
-    if not value > 0.0:
-        raise ValueRangeError(f"eta (η) must be > 0 rad⁴/s², got {value}")
-    return value
-
-
-def _ratio(clamp_ratio: object) -> float:
-    value = _scalar("clamp_ratio", clamp_ratio)
-    if not 0.0 < value < 1.0:
-        raise ValueRangeError(f"clamp_ratio (ρ_min / ρ₀) must be in (0, 1), got {value}")
-    return value
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
+def _clamp_ratio(clamp_ratio: float) -> float:
+    return as_in_interval("clamp_ratio (ρ_min / ρ₀)", clamp_ratio, 0.0, 1.0)

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from taskstack.plugins import Registry, hookimpl
-from taskstack.references import MinimumJerk
 from taskstack.robots import RobotDescription
 from taskstack.scenarios import Scenario, ScenarioContext
 from taskstack.stack import Level, Stack
@@ -36,15 +35,12 @@ def taskstack_register_robots(registry: Registry) -> None:
 
 
 def height_step(context: ScenarioContext) -> Stack:
-    """The tool rises 5 cm in 1 s (minimum jerk) above a joint posture."""
+    """A height task 5 cm above the tool is inserted at t = 0.2 s over 0.5 s, above a joint
+    posture: the tool rises 5 cm, the torque continuous through the insertion (IDVA)."""
     z0 = float(context.frame().position_in_world[2])
-    path = MinimumJerk(np.array([z0]), np.array([z0 + 0.05]), duration=1.0, start_time=0.2)
-    return Stack(
-        [
-            Level([FrameHeight(context.robot.tool_frame, path)], name="height"),
-            Level([JointPosture(context.q0)], name="posture"),
-        ]
-    )
+    stack = Stack([Level([], name="height"), Level([JointPosture(context.q0)], name="posture")])
+    stack.insert(FrameHeight(context.robot.tool_frame, z0 + 0.05), "height", over=0.5, at=0.2)
+    return stack
 
 
 @hookimpl
