@@ -88,9 +88,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, cast
 
 import numpy as np
 
@@ -540,12 +540,12 @@ class _Rows:
         return sum(role in roles for _, _, role in self.moving)
 
 
-def coupling_cost(counts: dict[int, Sequence[int]] | Sequence[Sequence[int]]) -> int:
+def coupling_cost(counts: Mapping[int, Sequence[int]] | Sequence[Sequence[int]]) -> int:
     """Leaves of the coupling (:class:`_Split`) for ``counts``: per level, in priority order
     (a dict keyed by level index, or a sequence), its (exact, chained) transitioning blocks, a
     demoting block counted as exact. Each level multiplies the nodes by 2^exact and adds one per
     chained block: ``N ← N · 2^e_k + c_k`` from N = 1."""
-    items = [counts[k] for k in sorted(counts)] if isinstance(counts, dict) else counts
+    items = [counts[k] for k in sorted(counts)] if isinstance(counts, Mapping) else counts
     leaves = 1
     for exact, chained in items:
         leaves = leaves * 2**exact + chained
@@ -777,9 +777,9 @@ class _Solver:
         # The coupling's nodes after each level with transitioning blocks.
         self.splits: list[_Split | None] = []
         above: _Split | None = None
-        for rows in self.rows:
-            if rows is not None and rows.moving:
-                above = _split(above, rows.moving, self.demotion_weight)
+        for level_rows in self.rows:
+            if level_rows is not None and level_rows.moving:
+                above = _split(above, level_rows.moving, self.demotion_weight)
                 self.splits.append(above)
             else:
                 self.splits.append(None)
@@ -875,8 +875,8 @@ class _Solver:
         free degree of freedom (:func:`_solve_branch`'s second form), or joins the stacked rows.
         Filtered levels, rank-deficient levels and any failed certificate: None (level by level).
         """
-        rows = self.rows
-        present = [k for k, r in enumerate(rows) if r is not None]
+        rows = {k: r for k, r in enumerate(self.rows) if r is not None}  # levels with active rows
+        present = list(rows)
         if not present or rows[present[-1]].singular is not None:
             return None  # a filtered level is taken here only above the lowest, when silent
         n = self.mass.n
@@ -884,7 +884,7 @@ class _Solver:
             return None  # the all-on branch's upper levels cannot all be full rank
         leaves = self.leaves
         if leaves is None:
-            return self._fused_plain(present)
+            return self._fused_plain(rows)
         # Branches: the coupling's leaves; each level's rows on by the leaf's node at that level.
         weights = leaves.upper - leaves.lower
         size = len(weights)
@@ -913,10 +913,10 @@ class _Solver:
         else:
             return None
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = [
-            (0, 0, ()) for _ in rows
+            (0, 0, ()) for _ in self.rows
         ]
         u = np.zeros((size, n))
-        level_u = np.zeros((len(rows), n))  # each level's part of Σ_b w_b u_b
+        level_u = np.zeros((len(self.rows), n))  # each level's part of Σ_b w_b u_b
         P: np.ndarray | None = None
         if top:
             top_rows = slice(self.offsets[top[0]], self.offsets[top[-1] + 1])  # contiguous
@@ -981,8 +981,8 @@ class _Solver:
                 diagnostics[k] = (m_k, m_k, silent.get(k, ()))
         if tall:
             level = rows[last]
-            mask = level_masks.get(last)
-            if size == 1 and mask is None:  # one branch: 2-D arrays, LAPACK directly
+            last_mask = level_masks.get(last)
+            if size == 1 and last_mask is None:  # one branch: 2-D arrays, LAPACK directly
                 P1 = None if P is None else (P if P.ndim == 2 else P[0])
                 du, _, _ = _solve_branch(
                     level.J, level.f, float(level.norms2.sum()), u[0], P1, n, self.rank_rtol, True
@@ -992,7 +992,11 @@ class _Solver:
                 u = u + du
                 level_u[last] = weights[0] * du
             else:
-                scale = np.full(size, level.norms2.sum()) if mask is None else mask @ level.norms2
+                scale = (
+                    np.full(size, level.norms2.sum())
+                    if last_mask is None
+                    else last_mask @ level.norms2
+                )
                 if not np.all(scale > 0.0):
                     return None  # a branch whose rows of this level are all zero or off
                 M = (
@@ -1003,9 +1007,9 @@ class _Solver:
                 if M.ndim == 2:
                     M = np.broadcast_to(M, (size, *M.shape))
                 d = level.f - u @ level.J.T
-                if mask is not None:
-                    M = M * mask[:, :, None]
-                    d = d * mask
+                if last_mask is not None:
+                    M = M * last_mask[:, :, None]
+                    d = d * last_mask
                 H = M.transpose(0, 2, 1) @ M
                 if P is not None:
                     H = H + np.where(scale > 0, scale, 1.0)[:, None, None] * (_eye(n) - P)
@@ -1043,9 +1047,11 @@ class _Solver:
             silent[k] = tuple(zip(sigma[0].tolist(), [1.0] * m, strict=True))  # leaf 0: all on
         return silent
 
-    def _fused_plain(self, present: list[int]) -> EngineResult | None:
-        """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only."""
-        rows, n = self.rows, self.mass.n
+    def _fused_plain(self, rows: dict[int, _Rows]) -> EngineResult | None:
+        """:meth:`_fused` with no transition anywhere: one branch, 2-D arrays only; ``rows``: the
+        levels with active rows, by index."""
+        n = self.mass.n
+        present = list(rows)
         last, top = present[-1], present[:-1]
         m_top = self.offsets[last] - self.offsets[0]  # rows above the lowest level (contiguous)
         m_last = rows[last].J.shape[0]
@@ -1054,9 +1060,9 @@ class _Solver:
             top = present
             m_top += m_last
         diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = [
-            (0, 0, ()) for _ in rows
+            (0, 0, ()) for _ in self.rows
         ]
-        level_u = np.zeros((len(rows), n))
+        level_u = np.zeros((len(self.rows), n))
         u = np.zeros(n)
         P = None
         if top:
@@ -1175,7 +1181,8 @@ class _Solver:
                 sigmas[live], Us[live] = np.linalg.eigh(M_live @ M_live.transpose(0, 2, 1))
         kept_all = sigmas > threshold[:, None]
         h_all = np.where(kept_all, singular.activation(sigmas), 0.0)
-        fading_any = ((h_all > 0.0) & (h_all < 1.0)).any(axis=1)  # (B,)
+        # (B,); numpy types a reduction over an axis as "np.bool or an array"
+        fading_any = cast(np.ndarray, ((h_all > 0.0) & (h_all < 1.0)).any(axis=1))
         # Children in chunks (order is free: the torque is their weighted sum): first every branch
         # with no fading direction (one child each), then the fading branches' children; one
         # compiled pass computes them all.
@@ -1221,8 +1228,7 @@ class _Solver:
             member_weights.append(np.stack([1.0 - h_one, h_one], axis=1).ravel())
             member_on.append(on)
         several = fading.sum(axis=1) > 1
-        for b in np.flatnonzero(several):
-            b = int(b)
+        for b in np.flatnonzero(several).tolist():
             h = h_all[b]
             index_fading = np.flatnonzero((h > 0.0) & (h < 1.0))  # ascending σ
             patterns, weights = singular.coupling(sigmas[b][index_fading], room)

@@ -55,6 +55,9 @@ DEFAULT_RANK_RTOL = 1e-9
 #: Default bound on the number of blocks in transition at once (2**12 = 4096 solves).
 DEFAULT_MAX_TRANSITIONING = 12
 
+#: One level's (dim, rank, ((σ, h), ...)) along the branch with every fading direction on.
+_Diagnostics = tuple[int, int, tuple[tuple[float, float], ...]]
+
 
 def _hierarchy(
     mass: MassMatrix,
@@ -63,7 +66,7 @@ def _hierarchy(
     rank_rtol: float,
     paper_literal: bool,
     max_fading: int = DEFAULT_MAX_TRANSITIONING,
-) -> tuple[np.ndarray, list[tuple[int, int, tuple[tuple[float, float], ...]]]]:
+) -> tuple[np.ndarray, list[_Diagnostics]]:
     """τ*(S) by (12′): ``levels`` holds (J, f̂, row weight) of the blocks of S.
 
     A level with a SingularFilter inverts ``M A⁻¹ Mᵀ = U Σ Uᵀ`` direction by direction, each
@@ -74,7 +77,7 @@ def _hierarchy(
     the branch with every fading direction on.
     """
     n, A_inv = mass.n, mass.inverse
-    diagnostics: list[tuple[int, int, tuple[tuple[float, float], ...]]] = []
+    diagnostics: list[_Diagnostics] = []
 
     def descend(k: int, tau: np.ndarray, N: np.ndarray, record: bool) -> np.ndarray:
         if k == len(levels):
@@ -86,7 +89,8 @@ def _hierarchy(
             return descend(k + 1, tau, N, record)
         J = np.vstack([jacobian for jacobian, _, _ in level])
         f = np.concatenate([command for _, command, _ in level])
-        if filters[k] is not None:  # the filter's metric: rows weighted (FilteredLevel.weights)
+        singular = filters[k]
+        if singular is not None:  # the filter's metric: rows weighted (FilteredLevel.weights)
             w = np.concatenate([weight for _, _, weight in level])
             J, f = w[:, None] * J, w * f
         M = J @ N
@@ -96,7 +100,7 @@ def _hierarchy(
         sigma, U = np.linalg.eigh(M @ A_inv_Mt)
         kept = sigma > rank_rtol * scale
         sigma, U = sigma[kept], U[:, kept]
-        h = np.ones(len(sigma)) if filters[k] is None else filters[k].activation(sigma)
+        h = np.ones(len(sigma)) if singular is None else singular.activation(sigma)
         fading = np.flatnonzero((h > 0.0) & (h < 1.0))  # ascending σ
         if len(fading) > max_fading:
             raise TooManyTransitionsError(
@@ -105,13 +109,15 @@ def _hierarchy(
             )
         if record:
             directions = (
-                () if filters[k] is None else tuple(zip(sigma.tolist(), h.tolist(), strict=True))
+                () if singular is None else tuple(zip(sigma.tolist(), h.tolist(), strict=True))
             )
             diagnostics.append((J.shape[0], int(np.count_nonzero(h > 0.0)), directions))
         total = np.zeros(n)
         # The fading directions' joint law (independent unless their σ nearly coincide).
         patterns, weights = (
-            filters[k].coupling(sigma[fading]) if len(fading) else (np.zeros((1, 0), bool), [1.0])
+            singular.coupling(sigma[fading])
+            if singular is not None and len(fading)
+            else (np.zeros((1, 0), bool), [1.0])
         )
         for mask, weight in zip(patterns, weights, strict=True):
             on = h == 1.0
@@ -206,9 +212,9 @@ def solve(
             for k, level in enumerate(levels)
         ]
 
-    solved: dict[frozenset, tuple[np.ndarray, list[tuple[int, int]]]] = {}
+    solved: dict[frozenset[tuple[int, int]], tuple[np.ndarray, list[_Diagnostics]]] = {}
 
-    def tau_star(on: set[tuple[int, int]]) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    def tau_star(on: set[tuple[int, int]]) -> tuple[np.ndarray, list[_Diagnostics]]:
         """τ*(F ∪ on) and its (dim, rank) per level; each subset solved once per call of solve."""
         key = frozenset(on)
         if key not in solved:
@@ -275,9 +281,9 @@ def solve(
 
 def _recursion(
     mass: MassMatrix,
-    levels: list[list[Block]],
-    filters: list[SingularFilter | None],
-    moving: list[tuple[int, int]],
+    levels: Sequence[Sequence[Block]],
+    filters: Sequence[SingularFilter | None],
+    moving: Sequence[tuple[int, int]],
     subset_levels: Callable[..., list],
     rank_rtol: float,
 ) -> tuple[np.ndarray, int]:

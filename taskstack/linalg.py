@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
 from taskstack._checks import as_array
@@ -40,7 +41,7 @@ class MassMatrix:
             definiteness are still checked.
     """
 
-    def __init__(self, matrix: object, *, trusted: bool = False) -> None:
+    def __init__(self, matrix: ArrayLike, *, trusted: bool = False) -> None:
         if trusted and isinstance(matrix, np.ndarray):
             A = matrix
             if not np.isfinite(A).all():
@@ -56,7 +57,7 @@ class MassMatrix:
                 f"mass matrix A must be symmetric; max |A − Aᵀ| = {asymmetry:.3g}"
             )
         factor, whitening = cholesky_and_inverse(A)
-        if factor is None:
+        if factor is None or whitening is None:  # both None together
             smallest = float(np.linalg.eigvalsh(A).min())
             raise MassMatrixError(
                 f"mass matrix A must be positive definite; smallest eigenvalue {smallest:.3g}"
