@@ -21,7 +21,7 @@ import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, TypedDict
 
 import numpy as np
 
@@ -30,6 +30,14 @@ from taskstack.errors import DataError, TaskError
 __all__ = ["LogRecorder", "RunLog"]
 
 _PER_TASK = ("error", "x", "x_desired")
+
+
+class _Recorded(TypedDict, total=False):
+    """The RunLog fields a log file may lack (written before they were recorded)."""
+
+    subsets: np.ndarray
+    approximated: np.ndarray
+    over_limit: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -120,7 +128,8 @@ class RunLog:
         arrays["engine/approximated"] = np.asarray(self.approximated)
         arrays["limits/over_limit"] = np.asarray(self.over_limit, dtype=bool)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **arrays)
+        # numpy's stub lets **kwds fill allow_pickle (numpy >= 2.1); no key here is that name
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         return path
 
     def save_csv(self, path: str | Path) -> Path:
@@ -194,6 +203,13 @@ class RunLog:
         missing = [n for n in names if f"activation/{n}" not in data.files]
         if missing:
             raise ValueError(f"no activation for the tasks {missing}")
+        recorded: _Recorded = {}  # what older logs lack: the defaults then
+        if "engine/subsets" in data.files:
+            recorded["subsets"] = data["engine/subsets"]
+        if "engine/approximated" in data.files:
+            recorded["approximated"] = data["engine/approximated"]
+        if "limits/over_limit" in data.files:
+            recorded["over_limit"] = data["limits/over_limit"]
         return cls(
             time=data["time"],
             q=data["q"],
@@ -221,17 +237,10 @@ class RunLog:
                 for key in data.files
                 if key.startswith("singular_activation/")
             },
-            **{
-                name: data[f"engine/{name}"]
-                for name in ("subsets", "approximated")
-                if f"engine/{name}" in data.files
-            },
-            **(
-                {"over_limit": data["limits/over_limit"]}
-                if "limits/over_limit" in data.files
-                else {}
-            ),
-            **per_task,
+            error=per_task["error"],
+            x=per_task["x"],
+            x_desired=per_task["x_desired"],
+            **recorded,
         )
 
     def _check_consistent(self, what: str) -> None:
@@ -294,15 +303,23 @@ def _reason(exc: BaseException) -> str:
 
 
 class TaskRow(Protocol):
-    """What the recorder reads of one task at one tick (a controller's ``TaskRecord``)."""
+    """What the recorder reads of one task at one tick (a controller's ``TaskRecord``); read-only,
+    as a NamedTuple's fields are."""
 
-    level: str
-    activation: float
-    error: np.ndarray | None
-    x: np.ndarray | None
-    x_desired: np.ndarray | None
-    x_units: tuple[str, ...]
-    kind: str
+    @property
+    def level(self) -> str: ...
+    @property
+    def activation(self) -> float: ...
+    @property
+    def error(self) -> np.ndarray | None: ...
+    @property
+    def x(self) -> np.ndarray | None: ...
+    @property
+    def x_desired(self) -> np.ndarray | None: ...
+    @property
+    def x_units(self) -> tuple[str, ...]: ...
+    @property
+    def kind(self) -> str: ...
 
 
 class _Columns:
