@@ -12,16 +12,19 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from taskstack.errors import TaskError, UnknownNameError
 
 if TYPE_CHECKING:
+    from xml.etree.ElementTree import Element
+
     from taskstack.dynamics import ModelInfo
     from taskstack.robot_model import RobotModel
 
@@ -67,6 +70,15 @@ class RobotDescription:
         home = np.array(self.home_q, dtype=float)
         home.setflags(write=False)
         object.__setattr__(self, "home_q", home)
+
+
+class _Overrides(TypedDict, total=False):
+    """The fields of a RobotDescription that :func:`load` may replace."""
+
+    tool_frame: str
+    home_q: np.ndarray
+    package_dirs: tuple[Path, ...]
+    srdf_path: Path
 
 
 #: File suffixes read as robot descriptions by :func:`load`.
@@ -148,7 +160,7 @@ def load(
             f"fixed_joints and repair_inertia apply to a robot loaded from a file; "
             f"{description.name!r} is a description already (load its URDF by path)"
         )
-    changes: dict[str, object] = {}
+    changes: _Overrides = {}
     if tool_frame is not None or home_q is not None:
         from taskstack.robot_model import robot_model
 
@@ -286,13 +298,13 @@ def _variant(
 _REPAIR_MARGIN = 1e-9
 
 
-def _repair_inertias(root: object) -> list[str]:
+def _repair_inertias(root: Element) -> list[str]:
     """Raise the two smaller principal moments of every ``<inertia>`` that breaks the triangle
     inequality so that their sum exceeds the largest by a relative 1e-9 (in place); one line per
     repair."""
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     repairs = []
-    for link in root.findall("link"):  # type: ignore[attr-defined]
+    for link in root.findall("link"):
         inertia = link.find("inertial/inertia")
         if inertia is None:
             continue
@@ -331,7 +343,7 @@ def _repair_inertias(root: object) -> list[str]:
     return repairs
 
 
-def _checked_home(home_q: object, info: ModelInfo, file: Path) -> np.ndarray:
+def _checked_home(home_q: ArrayLike, info: ModelInfo, file: Path) -> np.ndarray:
     """``home_q`` as finite angles (n,) inside the joint limits of ``info``; TaskError else."""
     joints = info.joint_names
     try:
@@ -354,12 +366,12 @@ def _checked_home(home_q: object, info: ModelInfo, file: Path) -> np.ndarray:
     return home
 
 
-def _names(what: str, value: object) -> tuple[str, ...]:
-    """A sequence of names (a single string is one name)."""
+def _names(what: str, value: str | Iterable[str]) -> tuple[str, ...]:
+    """A sequence of names (a single string is one name); TaskError for anything else."""
     if isinstance(value, str):
         return (value,)
     try:
-        names = tuple(value)  # type: ignore[arg-type]
+        names = tuple(value)
     except TypeError:
         raise TaskError(f"{what} must be a sequence of joint names, got {value!r}") from None
     if not all(isinstance(n, str) for n in names):
@@ -367,11 +379,13 @@ def _names(what: str, value: object) -> tuple[str, ...]:
     return names
 
 
-def _paths(value: object) -> tuple[Path, ...]:
+def _paths(
+    value: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+) -> tuple[Path, ...]:
     """Directories: one path, or a sequence of them."""
     if isinstance(value, (str, os.PathLike)):
         return (Path(value).expanduser(),)
-    return tuple(Path(p).expanduser() for p in value)  # type: ignore[union-attr]
+    return tuple(Path(p).expanduser() for p in value)
 
 
 #: Link names that say "end effector", by preference (matched as words or word parts).

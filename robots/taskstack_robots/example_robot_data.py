@@ -41,7 +41,8 @@ def example_robot_data_dir() -> Path:
     if dist is not None:
         for file in dist.files or ():
             if file.as_posix().endswith("share/example-robot-data/package.xml"):
-                candidates.append(Path(dist.locate_file(file)).parent / "robots")
+                # a filesystem path for an installed distribution (typed as a SimplePath)
+                candidates.append(Path(str(dist.locate_file(file))).parent / "robots")
     roots = [*sys.path, *site.getsitepackages(), site.getusersitepackages()]
     candidates += [
         Path(r) / "cmeel.prefix" / "share" / "example-robot-data" / "robots" for r in roots

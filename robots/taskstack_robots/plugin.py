@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from taskstack.errors import RegistryError, TaskstackError
 from taskstack.plugins import Registry, hookimpl
 from taskstack.robots import RobotDescription
@@ -26,7 +28,7 @@ def taskstack_register_robots(registry: Registry) -> None:
             name="arm6",
             urdf_path=ROBOTS_DIR / "arm6" / "arm6.urdf",
             tool_frame="tool0",
-            home_q=[0.0, 0.4, 1.2, 0.0, 0.9, 0.0],
+            home_q=np.array([0.0, 0.4, 1.2, 0.0, 0.9, 0.0]),
             summary="6-DOF anthropomorphic arm, primitive shapes, stand-in for Roman-MD (15.2 kg)",
         ),
         "6-DOF anthropomorphic arm (base yaw, shoulder/elbow pitch, 3-axis wrist), tool0",
