@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taskstack.dynamics import DynamicsBackend
 from taskstack.errors import TaskstackError, ValueRangeError
 from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
@@ -156,7 +157,7 @@ def check_robot(
 def _check_one(
     name: str,
     description: RobotDescription,
-    dynamics: object,
+    dynamics: DynamicsBackend,
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     expected_steps: list[tuple[np.ndarray, np.ndarray]],
     dynamics_rtol: float,
@@ -170,12 +171,13 @@ def _check_one(
         return SimulatorParity(name, *(math.nan,) * 4, (), str(exc), False)
     try:
         errors = {"A": 0.0, "b": 0.0, "g": 0.0}
-        reports = isinstance(sim, ReportsDynamics)
+        reporting = sim if isinstance(sim, ReportsDynamics) else None
+        reports = reporting is not None
         step = 0.0
         for (q, dq, tau), (q_next, dq_next) in zip(samples, expected_steps, strict=True):
-            if reports:
-                ours = dynamics.compute(q, dq)  # type: ignore[attr-defined]
-                theirs = sim.dynamics_terms(q, dq)
+            if reporting is not None:
+                ours = dynamics.compute(q, dq)
+                theirs = reporting.dynamics_terms(q, dq)
                 torque = float(np.abs(ours.mass_matrix).max())  # A · 1 rad/s²: a torque scale
                 for key, mine, other in (
                     ("A", ours.mass_matrix, theirs.mass_matrix),

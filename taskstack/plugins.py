@@ -29,11 +29,18 @@ import os
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import pluggy
 
 from taskstack.errors import RegistryError, UnknownNameError
+
+if TYPE_CHECKING:
+    from taskstack.dynamics import DynamicsBackend
+    from taskstack.robots import RobotDescription
+    from taskstack.scenarios import Scenario
+    from taskstack.simulation import SimulatorBackend
+    from taskstack.tasks import TaskBase
 
 __all__ = ["Catalog", "Entry", "HookSpecs", "PluginInfo", "Registry", "hookimpl", "registry"]
 
@@ -62,7 +69,10 @@ class Entry:
     plugin: str
 
 
-class Catalog(Mapping[str, Entry]):
+T = TypeVar("T")
+
+
+class Catalog(Mapping[str, Entry], Generic[T]):
     """Registered items of one kind, by name. Read like a mapping; plugins call :meth:`add`."""
 
     def __init__(
@@ -74,7 +84,7 @@ class Catalog(Mapping[str, Entry]):
         self._entries: dict[str, Entry] = {}
         self._plugin = "<direct>"
 
-    def add(self, name: str, obj: object, description: str = "") -> None:
+    def add(self, name: str, obj: T, description: str = "") -> None:
         """Register ``obj`` under ``name``; RegistryError if the name is taken."""
         if not isinstance(name, str) or not name:
             raise RegistryError(f"{self.kind} name must be a non-empty string, got {name!r}")
@@ -90,7 +100,7 @@ class Catalog(Mapping[str, Entry]):
             )
         self._entries[name] = Entry(name, obj, description, self._plugin)
 
-    def get_obj(self, name: str) -> Any:
+    def get_obj(self, name: str) -> T:
         """The object registered as ``name``; UnknownNameError lists the registered names."""
         try:
             return self._entries[name].obj
@@ -124,18 +134,20 @@ class Registry:
     """Everything the plugins registered, by kind."""
 
     def __init__(self) -> None:
-        self.tasks = Catalog("task", check=_task_problem)
-        self.robots = Catalog("robot")
-        self.dynamics = Catalog("dynamics backend")
-        self.simulators = Catalog(
+        self.tasks: Catalog[type[TaskBase]] = Catalog("task", check=_task_problem)
+        self.robots: Catalog[RobotDescription] = Catalog("robot")
+        self.dynamics: Catalog[Callable[[RobotDescription], DynamicsBackend]] = Catalog(
+            "dynamics backend"
+        )
+        self.simulators: Catalog[Callable[..., SimulatorBackend]] = Catalog(
             "simulator",
             "Simulators other than the built-in integrator come with extras, "
             "e.g. pip install 'taskstack[mujoco]'",
         )
-        self.scenarios = Catalog("scenario")
+        self.scenarios: Catalog[Scenario] = Catalog("scenario")
         self.plugins: tuple[PluginInfo, ...] = ()
 
-    def catalogs(self) -> dict[str, Catalog]:
+    def catalogs(self) -> dict[str, Catalog[Any]]:
         """The catalogs by hook suffix: tasks, robots, dynamics, simulators, scenarios."""
         return {
             "tasks": self.tasks,
