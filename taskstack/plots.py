@@ -20,12 +20,18 @@ from __future__ import annotations
 import html
 from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from taskstack.dynamics import ModelInfo
 from taskstack.errors import MissingDependencyError
 from taskstack.log import RunLog
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_run", "write_report"]
 
@@ -35,7 +41,7 @@ LEGEND_ENTRIES = 8
 WIDTH, PANEL = 9.5, 1.45
 
 
-def _pyplot():  # noqa: ANN202 - matplotlib's module
+def _pyplot() -> ModuleType:  # matplotlib.pyplot
     try:
         import matplotlib
     except ImportError:
@@ -95,7 +101,8 @@ img {{ max-width: 100%; }} figure {{ margin: 2em 0; }}</style></head>
 # -- the figures ----------------------------------------------------------------------------------
 def _groups(log: RunLog) -> tuple[list[str], dict[str, list[str]]]:
     """The tracking tasks, and the constraint blocks by group (the name's part before ":")."""
-    tracking, groups = [], {}
+    tracking: list[str] = []
+    groups: dict[str, list[str]] = {}
     for name in log.task_names:
         if log.kinds.get(name, "tracking") == "tracking":
             tracking.append(name)
@@ -110,9 +117,9 @@ def _active(log: RunLog, names: Sequence[str]) -> list[str]:
     return sorted((n for n in names if peak[n] > 0.0), key=lambda n: -peak[n])
 
 
-def _legend(ax: object, shown: int, total: int) -> None:
+def _legend(ax: Axes, shown: int, total: int) -> None:
     """A legend outside the panel, right; ``total − shown`` lines counted, not named."""
-    handles, labels = ax.get_legend_handles_labels()  # type: ignore[attr-defined]
+    handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return
     if total > shown:
@@ -120,14 +127,14 @@ def _legend(ax: object, shown: int, total: int) -> None:
 
         labels = [*labels, f"+ {total - shown} more"]
         handles = [*handles, Line2D([], [], alpha=0.0)]
-    ax.legend(  # type: ignore[attr-defined]
+    ax.legend(
         handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
     )
 
 
-def _figure(plt: object, panels: int, title: str, what: str) -> tuple[object, np.ndarray]:
+def _figure(plt: ModuleType, panels: int, title: str, what: str) -> tuple[Figure, np.ndarray]:
     """A column of ``panels`` panels sharing their time axis, titled "title: what"."""
-    fig, axes = plt.subplots(  # type: ignore[attr-defined]
+    fig, axes = plt.subplots(
         max(panels, 1), 1, figsize=(WIDTH, PANEL * max(panels, 1) + 0.8), sharex=True,
         squeeze=False, layout="constrained",
     )  # fmt: skip
@@ -135,7 +142,7 @@ def _figure(plt: object, panels: int, title: str, what: str) -> tuple[object, np
     return fig, axes[:, 0]
 
 
-def _joints(plt: object, log: RunLog, model: ModelInfo, path: Path, title: str) -> Path:
+def _joints(plt: ModuleType, log: RunLog, model: ModelInfo, path: Path, title: str) -> Path:
     n = len(log.joint_names)
     tracking, groups = _groups(log)
     edges = _limit_edges(log, groups)
@@ -175,23 +182,23 @@ def _limit_edges(log: RunLog, groups: dict[str, list[str]]) -> dict[str, list[np
 
 
 def _activation_panel(
-    ax: object, log: RunLog, names: Sequence[str], label: str, total: int | None = None
+    ax: Axes, log: RunLog, names: Sequence[str], label: str, total: int | None = None
 ) -> None:
     """The activations of ``names`` (a constraint group's: its ``total`` blocks, the active ones
     given, named without the group's prefix)."""
     for k, name in enumerate(names):
         shown = name.split(":", 1)[-1] if total is not None else name
-        ax.plot(  # type: ignore[attr-defined]
+        ax.plot(
             log.time, log.activation[name], color=f"C{k % 10}", linewidth=1.1,
             label=shown if k < LEGEND_ENTRIES else None, linestyle="-" if k < 10 else "--",
         )  # fmt: skip
-    ax.set_ylim(-0.05, 1.05)  # type: ignore[attr-defined]
+    ax.set_ylim(-0.05, 1.05)
     text = f"h: {label}" if total is None else f"h: {label}\n({len(names)} of {total} active)"
-    ax.set_ylabel(text, fontsize=8)  # type: ignore[attr-defined]
+    ax.set_ylabel(text, fontsize=8)
     _legend(ax, min(len(names), LEGEND_ENTRIES), len(names))
 
 
-def _tasks(plt: object, log: RunLog, path: Path, title: str) -> Path | None:
+def _tasks(plt: ModuleType, log: RunLog, path: Path, title: str) -> Path | None:
     tracking, groups = _groups(log)
     panels = []  # (task, unit, coordinate indices)
     for name in (n for n in tracking if n in log.x):
@@ -215,8 +222,8 @@ def _tasks(plt: object, log: RunLog, path: Path, title: str) -> Path | None:
         unit = (log.x_units.get(names[0]) or ("",))[0]
         for k, name in enumerate(names):
             h = np.nan_to_num(log.activation[name])
-            label = name.split(":", 1)[-1] if k < LEGEND_ENTRIES else None
-            ax.plot(log.time, log.x[name][:, 0], color=f"C{k % 10}", linewidth=1.1, label=label)
+            entry = name.split(":", 1)[-1] if k < LEGEND_ENTRIES else None
+            ax.plot(log.time, log.x[name][:, 0], color=f"C{k % 10}", linewidth=1.1, label=entry)
             if name in log.x_desired:
                 edge = np.where(h > 0.0, log.x_desired[name][:, 0], np.nan)
                 ax.plot(log.time, edge, ":", color=f"C{k % 10}", linewidth=0.9)
@@ -241,7 +248,7 @@ def _coordinate_labels(name: str, unit: str, count: int, log: RunLog) -> list[st
     return [f"x[{i}]" for i in range(count)]
 
 
-def _singular(plt: object, log: RunLog, path: Path, title: str) -> Path:
+def _singular(plt: ModuleType, log: RunLog, path: Path, title: str) -> Path:
     levels = list(log.singular_values)
     fig, axes = _figure(plt, 2 * len(levels), title, "singular directions: σ and activation")
     for row, level in enumerate(levels):
@@ -259,7 +266,7 @@ def _singular(plt: object, log: RunLog, path: Path, title: str) -> Path:
     return _save(fig, plt, path)
 
 
-def _torques(plt: object, log: RunLog, model: ModelInfo, path: Path, title: str) -> Path:
+def _torques(plt: ModuleType, log: RunLog, model: ModelInfo, path: Path, title: str) -> Path:
     n = len(log.joint_names)
     fig, axes = _figure(plt, n, title, "joint torques")
     for j, joint in enumerate(log.joint_names):
@@ -273,7 +280,7 @@ def _torques(plt: object, log: RunLog, model: ModelInfo, path: Path, title: str)
     return _save(fig, plt, path)
 
 
-def _save(fig: object, plt: object, path: Path) -> Path:
-    fig.savefig(path, dpi=110)  # type: ignore[attr-defined]
-    plt.close(fig)  # type: ignore[attr-defined]
+def _save(fig: Figure, plt: ModuleType, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
     return path
