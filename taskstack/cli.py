@@ -12,8 +12,12 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from taskstack.errors import TaskError, TaskstackError
+
+if TYPE_CHECKING:
+    from taskstack.faults import Faults
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -55,7 +59,8 @@ def _run(args: argparse.Namespace) -> int:
         if args.out is None:
             raise TaskError("--figures paper writes paper.png: give --out DIR")
     faults = _faults(args)
-    out, stale = None, []
+    out: Path | None = None
+    stale: list[Path] = []
     if args.out is not None:
         changed = [
             args.dynamics if args.dynamics != "pinocchio" else "",
@@ -138,7 +143,7 @@ def _checked_name(name: str) -> str:
     return name
 
 
-def _faults(args: argparse.Namespace) -> object:
+def _faults(args: argparse.Namespace) -> Faults | None:
     """The run's Faults from the command line, or None when there are none."""
     from taskstack.faults import Faults
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -153,7 +153,11 @@ def run_scenario(
     sim = registry().simulators.get_obj(simulator)(simulated, dt=sim_dt)
     on_tick = None
     viewer = None
-    summary = {"scenario": name, "robot": description.name, "simulator": simulator}
+    summary: dict[str, object] = {
+        "scenario": name,
+        "robot": description.name,
+        "simulator": simulator,
+    }
     try:
         if view:
             viewer, on_tick = live_view(sim)
@@ -201,7 +205,7 @@ def _write_outputs(
     folder: Path,
     log: RunLog,
     controller: Controller,
-    summary: dict[str, object],
+    summary: Mapping[str, object],
     metrics: RunMetrics | None = None,
 ) -> list[Path]:
     """``log.npz``, ``log.csv`` and (with at least one tick) ``metrics.json`` under ``folder``."""
@@ -210,7 +214,7 @@ def _write_outputs(
         return files
     metrics = summarize(log, controller.model) if metrics is None else metrics
     (folder / "metrics.json").write_text(
-        json.dumps(summary | metrics.as_dict(), indent=2, allow_nan=False) + "\n",
+        json.dumps({**summary, **metrics.as_dict()}, indent=2, allow_nan=False) + "\n",
         encoding="utf-8",
     )
     files.append(folder / "metrics.json")

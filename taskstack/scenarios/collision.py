@@ -121,7 +121,9 @@ def collision_stack(
         bodies = [RobotBody("tool", tool, Sphere(TOOL_RADIUS))]
         if robot_bodies is not None:
             # boxes as enclosing capsules: strictly convex, so J_d stays continuous (spec §7)
-            flat = "capsule" if robot_bodies == "primitives" else "exact"
+            flat: Literal["exact", "capsule"] = (
+                "capsule" if robot_bodies == "primitives" else "exact"
+            )
             own = robot_geometry(context.robot, self_collision=False, flat=flat).bodies
             if robot_bodies == "primitives":
                 meshes = robot_geometry(context.robot, self_collision=False).bodies

@@ -287,7 +287,8 @@ def paper_stack(
 def _joint_limits(context: ScenarioContext, experiment: str) -> JointLimits:
     spec = setup(experiment, context.robot.name)
     lower, upper = paper_limits(spec, context.model, context.robot.home_q)
-    return JointLimits(lower=lower, upper=upper, buffer=PAPER_BUFFER)
+    # as lists of floats: JointLimits' Limits type names sequences, not arrays (same values)
+    return JointLimits(lower=lower.tolist(), upper=upper.tolist(), buffer=PAPER_BUFFER)
 
 
 def joint_limit(context: ScenarioContext) -> Stack:
