@@ -22,6 +22,7 @@ from types import MappingProxyType
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from taskstack._checks import as_array
 from taskstack.errors import TaskError, UnknownFrameError, UnknownJointError
@@ -52,7 +53,7 @@ def frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def joint_vector(name: str, value: object, n: int) -> np.ndarray:
+def joint_vector(name: str, value: ArrayLike, n: int) -> np.ndarray:
     """A read-only copy of ``value`` as a finite float vector (n,): the check a backend makes on
     the joint state it is given (ShapeError / NonFiniteError naming ``name``)."""
     out = np.array(as_array(name, value, (n,)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -83,9 +84,9 @@ class RunMetrics:
     velocity_limit_ratio: float = 0.0
     ticks_over_velocity_limit: int = 0
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """Plain dict, strict-JSON serialisable: NaN and ±inf become None."""
-        return _finite_or_none(asdict(self))
+        return {key: _finite_or_none(value) for key, value in asdict(self).items()}
 
     def table(self) -> str:
         """A readable multi-line summary."""

@@ -91,7 +91,8 @@ def export_urdf(path: Path) -> MjcfExport:
     ET.SubElement(robot, "link", name="world")
     # per body: its link's name and the body's frame in that link's frame
     in_link: dict[int, tuple[str, pin.SE3]] = {0: ("world", pin.SE3.Identity())}
-    links, joints = {"world"}, set()  # URDF's two namespaces
+    links: set[str] = {"world"}  # URDF's two namespaces
+    joints: set[str] = set()
     for b in range(1, m.nbody):
         name = _unique(m.body(b).name or f"body{b}", links)
         parent_link, parent_in_link = in_link[int(m.body_parentid[b])]
@@ -137,7 +138,7 @@ def export_urdf(path: Path) -> MjcfExport:
                 limit.update(lower=low, upper=high)
             elif kind == slide:
                 limit.update(lower="-1e308", upper="1e308")
-            ET.SubElement(joint, "limit", **limit)
+            ET.SubElement(joint, "limit", limit)
         ET.SubElement(joint, "parent", link=parent_link)
         ET.SubElement(joint, "child", link=name)
         _origin(joint, joint_placement)
@@ -194,7 +195,7 @@ def _geom(
     def add(shape: str, attributes: dict[str, str], where: pin.SE3) -> None:
         element = ET.SubElement(link, tag)
         _origin(element, where)
-        ET.SubElement(ET.SubElement(element, "geometry"), shape, **attributes)
+        ET.SubElement(ET.SubElement(element, "geometry"), shape, attributes)
 
     radius = repr(float(size[0]))
     if kind == types.mjGEOM_BOX:

@@ -116,9 +116,9 @@ class Function:
 def as_reference(target: object) -> Reference | None:
     """None, a Reference, a callable or a constant value, as a Reference (None stays None)."""
     if target is None or isinstance(target, Reference):
-        return target  # type: ignore[return-value]
+        return target
     if callable(target):
-        return Function(target)  # type: ignore[arg-type]
+        return Function(target)
     try:
         return Constant(np.array(target, dtype=float))
     except (TypeError, ValueError):

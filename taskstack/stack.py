@@ -126,7 +126,8 @@ class Stack:
         for candidate in self._levels:
             if candidate.name == level:
                 return candidate
-        raise UnknownNameError("level", str(level), [lv.name for lv in self._levels])
+        names = [lv.name for lv in self._levels if lv.name is not None]  # all: a stack names them
+        raise UnknownNameError("level", str(level), names)
 
     def task(self, name: str) -> TaskBase:
         """The task called ``name``; UnknownNameError lists the task names."""

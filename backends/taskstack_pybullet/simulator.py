@@ -108,6 +108,9 @@ class PybulletSimulator:
             simulator (the controller keeps joints in range).
     """
 
+    #: What loading changed in the robot's model, one line each (``taskstack check`` lists them).
+    normalisation: tuple[str, ...]
+
     def __init__(
         self, robot: RobotDescription, dt: float = DEFAULT_DT, *, joint_limits: bool = False
     ) -> None:

@@ -55,8 +55,9 @@ MIN_SMOOTHING = 1e-5
 def smoothing_length(value: object) -> float:
     """``value`` as a smoothing length ε, m: 0 (exact distances) or at least MIN_SMOOTHING;
     ValueRangeError naming what was given otherwise."""
-    valid = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    length = float(value) if valid else math.nan  # type: ignore[arg-type]
+    length = math.nan
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        length = float(value)
     if not (length == 0.0 or MIN_SMOOTHING <= length < math.inf):
         raise ValueRangeError(
             f"smoothing must be 0 (exact distances) or a length of at least {MIN_SMOOTHING:g} m, "
@@ -136,17 +137,17 @@ class CollisionModel:
         self._frame_ids = tuple(self._resolve(model, body) for body in self.bodies)
         self._body_geometry = tuple(b.shape.coal_geometry() for b in self.bodies)
         index = {b.name: i for i, b in enumerate(self.bodies)}
-        ignored = set()
+        ignored: set[tuple[str, str]] = set()
         for pair in ignore_pairs:
             if isinstance(pair, str) or len(tuple(pair)) != 2:
                 raise TaskError(f"an ignored pair is (body name, obstacle name), got {pair!r}")
-            body, obstacle = tuple(pair)
-            if body not in index or obstacle not in {o.name for o in self.obstacles}:
+            body_name, obstacle_name = tuple(pair)
+            if body_name not in index or obstacle_name not in {o.name for o in self.obstacles}:
                 raise TaskError(
                     f"ignore_pairs {pair!r}: expected (body, obstacle); bodies: "
                     f"{', '.join(index)}; obstacles: {', '.join(o.name for o in self.obstacles)}"
                 )
-            ignored.add((body, obstacle))
+            ignored.add((body_name, obstacle_name))
         pairs = [
             _Pair(f"{b.name}~{o.name}", i, j, False)
             for i, b in enumerate(self.bodies)
@@ -186,9 +187,9 @@ class CollisionModel:
                 pin.GeometryObject(obstacle.name, 0, placement, obstacle.shape.coal_geometry())
             )
         nb = len(self.bodies)
-        for pair in pairs:
-            second = pair.second if pair.second_is_body else nb + pair.second
-            self._geometry.addCollisionPair(pin.CollisionPair(pair.first, second))
+        for entry in pairs:
+            other = entry.second if entry.second_is_body else nb + entry.second
+            self._geometry.addCollisionPair(pin.CollisionPair(entry.first, other))
         self._data = pin.GeometryData(self._geometry)
         for request in self._data.distanceRequests:
             request.enable_signed_distance = True
@@ -204,7 +205,9 @@ class CollisionModel:
         self._rotation_in_frame = np.array([b.rotation_in_frame for b in self.bodies])
         self._position_in_frame = np.array([b.position_in_frame for b in self.bodies])
         # per object (bodies, then obstacles), what the compiled derivatives need of it
-        self._shapes = ShapeTable([o.shape for o in (*self.bodies, *self.obstacles)])
+        self._shapes = ShapeTable(
+            [b.shape for b in self.bodies] + [o.shape for o in self.obstacles]
+        )
         # frame slots: 0 is a frame at rest (obstacles), then the bodies' frames, each once
         self._unique_frames = tuple(dict.fromkeys(self._frame_ids))
         slot_of = {f: i + 1 for i, f in enumerate(self._unique_frames)}
