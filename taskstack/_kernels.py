@@ -16,17 +16,6 @@ import math
 import numba
 import numpy as np
 
-__all__ = [
-    "cholesky_inverses",
-    "filter_silent",
-    "filtered_children",
-    "jacobi_diagonalise",
-    "level_branches",
-    "split_nodes",
-    "warm_up",
-    "weighted_sigmas",
-]
-
 
 def warm_up() -> None:
     """Compile (first use after install) or load (from the disk cache) every kernel now, on tiny

@@ -12,15 +12,6 @@ import numpy as np
 from taskstack.errors import ValueRangeError
 from taskstack.validation import as_activation, as_positive
 
-__all__ = [
-    "DirectionCoupling",
-    "Ramp",
-    "SingularFilter",
-    "cosine_step",
-    "distance_activation",
-    "joint_limit_activation",
-]
-
 
 def cosine_step(s: float) -> float:
     """``½(1 − cos(π s))`` for s in [0, 1], 0 below, 1 above: C¹, monotone, slope ≤ π/2."""

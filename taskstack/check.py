@@ -26,8 +26,6 @@ from taskstack.robots import RobotDescription
 from taskstack.robots import load as load_robot
 from taskstack.simulation import ReportsDynamics
 
-__all__ = ["DYNAMICS_RTOL", "STEP_ATOL", "ParityReport", "SimulatorParity", "check_robot"]
-
 #: A, b, g must agree to this, relative to the largest entry of the controller's.
 DYNAMICS_RTOL = 1e-8
 #: One step must agree with the integrator's to this, rad and rad/s.

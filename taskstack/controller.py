@@ -18,7 +18,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -52,8 +52,6 @@ from taskstack.saturation import TorqueLimits
 from taskstack.singularity import AUTO_FILTER, row_scale
 from taskstack.stack import Level, Stack
 from taskstack.tasks.base import TaskBase, TaskEvaluation
-
-__all__ = ["Controller", "TaskRecord", "TorqueRecord"]
 
 
 class TaskRecord(NamedTuple):
@@ -171,9 +169,7 @@ class Controller:
         self._last_time = -math.inf  # ticks come at non-decreasing times
         self._warned_empty = False
         self._warned_velocity = False
-        self._solve_options: dict[str, object] = {"method": method, "rank_rtol": rank_rtol}
-        if engine == "fast":
-            self._solve_options.update(max_subsets=max_subsets, check=False)
+        self._method, self._rank_rtol, self._max_subsets = method, rank_rtol, max_subsets
         # Row scales of the tasks in automatically filtered levels, by id (the task kept alive).
         self._row_scales: dict[int, tuple[TaskBase, np.ndarray]] = {}
         self._level_scales: dict[int, tuple[Level, tuple[TaskBase, ...], dict | None]] = {}
@@ -280,9 +276,8 @@ class Controller:
                         moving_levels.append(k)
                     if scales is not None:  # σ in units of the task's typical smallest σ
                         weights.append(scales[id(item.task)])
-                    blocks.append(
-                        Block.trusted(evaluation.jacobian, evaluation.compensated_command, h, name)
-                    )
+                    command = cast(np.ndarray, evaluation.compensated_command)  # formed: h > 0
+                    blocks.append(Block.trusted(evaluation.jacobian, command, h, name))
             if isinstance(singular, SingularFilter):
                 levels.append(FilteredLevel.trusted(blocks, singular, weights if scales else None))
             else:
@@ -306,11 +301,14 @@ class Controller:
                     demotion_weight=roles.weight,
                     left_out=dropped,
                     parts=self.enforce_limits,
-                    **self._solve_options,
+                    method=self._method,
+                    rank_rtol=self._rank_rtol,
+                    max_subsets=self._max_subsets,
+                    check=False,
                 )
                 self._fading = self._plan.fading_factor(result)
             else:
-                result = engine_reference.solve(state.mass, levels, **self._solve_options)
+                result = self._reference_solve(state, levels)
                 result = dataclasses.replace(result, dropped=result.dropped + dropped)
         except NonFiniteError:
             _blame_non_finite(evaluated)
@@ -378,7 +376,7 @@ class Controller:
         return joints
 
     def _level_parts(
-        self, state: object, levels: Sequence[Sequence[Block]], result: EngineResult
+        self, state: DynamicsState, levels: Sequence[Sequence[Block]], result: EngineResult
     ) -> np.ndarray:
         """Each level's part of the engine's τ (levels, n): the fast engine's, or for the
         reference engine the differences of the torques of the first k levels."""
@@ -386,9 +384,15 @@ class Controller:
             return result.level_tau
         cumulative = [np.zeros(len(result.tau))]
         for k in range(1, len(levels) + 1):
-            partial = engine_reference.solve(state.mass, levels[:k], **self._solve_options)
-            cumulative.append(partial.tau)
+            cumulative.append(self._reference_solve(state, levels[:k]).tau)
         return np.diff(np.array(cumulative), axis=0)
+
+    def _reference_solve(
+        self, state: DynamicsState, levels: Sequence[Sequence[Block]]
+    ) -> EngineResult:
+        return engine_reference.solve(
+            state.mass, levels, method=self._method, rank_rtol=self._rank_rtol
+        )
 
     def reset(self) -> None:
         """Forget the transition plan (which blocks the work bound combines exactly): call

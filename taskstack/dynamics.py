@@ -28,16 +28,6 @@ from taskstack.errors import TaskError, UnknownFrameError, UnknownJointError
 from taskstack.linalg import MassMatrix
 from taskstack.validation import as_array
 
-__all__ = [
-    "DynamicsBackend",
-    "DynamicsState",
-    "FrameState",
-    "ModelInfo",
-    "frozen",
-    "joint_vector",
-    "read_only",
-]
-
 
 def read_only(array: np.ndarray) -> np.ndarray:
     """Return ``array`` as a float array flagged non-writeable (a copy when it is not one already)."""

@@ -95,24 +95,11 @@ from typing import Literal, NamedTuple, cast
 import numpy as np
 
 from taskstack import _kernels
-from taskstack._kernels import warm_up
+from taskstack._kernels import warm_up as warm_up  # re-exported: the controller warms up at set-up
 from taskstack.activation import SingularFilter, cosine_step
 from taskstack.errors import NonFiniteError, ShapeError, ValueRangeError
 from taskstack.linalg import MassMatrix, cholesky_and_inverse
 from taskstack.validation import as_activation, as_array
-
-__all__ = [
-    "Block",
-    "EngineResult",
-    "FilteredLevel",
-    "LevelDiagnostics",
-    "SingularFilter",
-    "TransitionPlan",
-    "TransitionRoles",
-    "hierarchy",
-    "solve",
-    "warm_up",
-]
 
 Method = Literal["exact", "ordered"]
 

@@ -46,8 +46,6 @@ from taskstack.engine import (
 from taskstack.errors import NonFiniteError, TooManyTransitionsError, ValueRangeError
 from taskstack.linalg import MassMatrix
 
-__all__ = ["hierarchy", "solve"]
-
 Method = Literal["exact", "ordered"]
 
 #: Relative eigenvalue threshold of the truncated pseudo-inverse (numerical rank, not damping).

@@ -29,8 +29,6 @@ from taskstack.robot_model import robot_model
 from taskstack.robots import RobotDescription
 from taskstack.urdf import read_urdf_text, write_variant
 
-__all__ = ["Faults", "FaultyFeedback"]
-
 
 @dataclass(frozen=True)
 class Faults:

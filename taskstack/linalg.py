@@ -11,8 +11,6 @@ from scipy.linalg import lapack
 from taskstack.errors import MassMatrixError, ShapeError
 from taskstack.validation import as_array
 
-__all__ = ["MassMatrix", "cholesky_and_inverse"]
-
 
 def cholesky_and_inverse(G: np.ndarray) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
     """The lower Cholesky factor L of an SPD matrix G (k, k) and L⁻¹, both lower triangular, by

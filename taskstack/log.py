@@ -27,8 +27,6 @@ import numpy as np
 
 from taskstack.errors import DataError, TaskError
 
-__all__ = ["LogRecorder", "RunLog"]
-
 _PER_TASK = ("error", "x", "x_desired")
 
 

@@ -11,8 +11,6 @@ import numpy as np
 from taskstack.dynamics import ModelInfo
 from taskstack.log import RunLog
 
-__all__ = ["RunMetrics", "TaskMetrics", "summarize"]
-
 
 @dataclass(frozen=True)
 class TaskMetrics:

@@ -33,8 +33,6 @@ import pinocchio as pin
 
 from taskstack.errors import MissingDependencyError, TaskError
 
-__all__ = ["MjcfExport", "export_urdf"]
-
 
 @dataclass(frozen=True)
 class MjcfExport:

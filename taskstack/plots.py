@@ -33,8 +33,6 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["plot_run", "write_report"]
-
 #: Lines a panel's legend names; more are drawn but counted ("+ k more").
 LEGEND_ENTRIES = 8
 #: Width of a figure, and height of one panel, inches.

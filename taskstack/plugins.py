@@ -42,8 +42,6 @@ if TYPE_CHECKING:
     from taskstack.simulation import SimulatorBackend
     from taskstack.tasks import TaskBase
 
-__all__ = ["Catalog", "Entry", "HookSpecs", "PluginInfo", "Registry", "hookimpl", "registry"]
-
 PROJECT = "taskstack"
 ENTRY_POINT_GROUP = "taskstack"
 DISABLE_ENV = "TASKSTACK_DISABLE_PLUGINS"

@@ -43,8 +43,6 @@ from taskstack._fd import captured
 from taskstack.dynamics import ModelInfo
 from taskstack.errors import TaskError, UnknownNameError
 
-__all__ = ["LinkFacts", "RobotModel", "robot_model"]
-
 #: Relative slack of the inertia checks (round-off of inertias written with few digits).
 INERTIA_RTOL = 1e-6
 

@@ -28,8 +28,6 @@ if TYPE_CHECKING:
     from taskstack.dynamics import ModelInfo
     from taskstack.robot_model import RobotModel
 
-__all__ = ["RobotDescription", "from_urdf", "load", "names"]
-
 
 @dataclass(frozen=True)
 class RobotDescription:

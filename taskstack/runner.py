@@ -21,8 +21,6 @@ from taskstack.log import LogRecorder, RunLog
 from taskstack.simulation import JointFriction, SimulatorBackend
 from taskstack.validation import as_positive
 
-__all__ = ["RunLog", "partial_log", "run"]
-
 
 def run(
     controller: Controller,

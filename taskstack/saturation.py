@@ -38,8 +38,6 @@ from taskstack.dynamics import ModelInfo
 from taskstack.errors import UnknownJointError, ValueRangeError
 from taskstack.validation import as_array
 
-__all__ = ["LimitedTorque", "TorqueLimits"]
-
 
 @dataclass(frozen=True)
 class LimitedTorque:

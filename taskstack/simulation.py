@@ -29,16 +29,6 @@ import numpy as np
 from taskstack.errors import DivergenceError, ShapeError, ValueRangeError
 from taskstack.validation import as_array
 
-__all__ = [
-    "RUNAWAY_SPEED",
-    "JointFriction",
-    "JointSpaceTerms",
-    "ReportsDynamics",
-    "SimulatorBackend",
-    "SimulatorState",
-]
-
-
 #: A joint speed above this (rad/s, about 160 turns a second) is a simulation that diverged.
 RUNAWAY_SPEED = 1e3
 

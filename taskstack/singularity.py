@@ -34,8 +34,6 @@ from taskstack.dynamics import DynamicsBackend
 from taskstack.errors import TaskError
 from taskstack.tasks.base import Task, TaskBase
 
-__all__ = ["AUTO_FILTER", "SAMPLES", "RowScale", "row_scale"]
-
 #: The filter of an automatically filtered level, in the scaled units above (dimensionless).
 AUTO_FILTER = SingularFilter(sigma_high=0.3, sigma_low=0.05)
 #: Configurations sampled per task to find its typical σ.

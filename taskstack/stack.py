@@ -26,8 +26,6 @@ from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import NonFiniteError, StackError, UnknownNameError
 from taskstack.tasks.base import TaskBase
 
-__all__ = ["ActiveTask", "Level", "Stack"]
-
 #: Default insertion/removal ramp duration, s.
 DEFAULT_RAMP = 1.0
 

@@ -22,8 +22,6 @@ from urllib.parse import unquote
 
 from taskstack.errors import TaskError
 
-__all__ = ["read_urdf_text", "resolve_mesh", "write_variant"]
-
 
 def read_urdf_text(path: Path, label: str = "") -> str:
     """The text of the URDF file ``path``; TaskError naming the file if it cannot be read."""

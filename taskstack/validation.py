@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -38,9 +38,7 @@ if TYPE_CHECKING:
 PerJoint = float | Sequence[float] | Mapping[str, float] | np.ndarray | None
 
 
-def as_array(
-    name: str, value: ArrayLike, shape: Sequence[int | None] | None = None
-) -> np.ndarray:
+def as_array(name: str, value: object, shape: Sequence[int | None] | None = None) -> np.ndarray:
     """Return ``value`` as a finite float array of ``shape`` (``None`` on an axis: any size on
     it; ``shape=None``: any shape).
 
@@ -57,12 +55,14 @@ def as_array(
         return value
     expected = "any shape" if shape is None else f"shape {_fmt(shape)}"
     try:
-        array = np.asarray(value, dtype=float)
+        array = np.asarray(cast(ArrayLike, value), dtype=float)  # what it is: checked here
     except (TypeError, ValueError) as exc:
         raise ShapeError(f"{name} must be a numeric array of {expected}: {exc}") from None
     if shape is not None and (
         array.ndim != len(shape)
-        or any(want is not None and got != want for got, want in zip(array.shape, shape, strict=True))
+        or any(
+            want is not None and got != want for got, want in zip(array.shape, shape, strict=True)
+        )
     ):
         raise ShapeError(f"{name} must have shape {_fmt(shape)}, got {array.shape}")
     if not np.all(np.isfinite(array)):

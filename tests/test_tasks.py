@@ -120,7 +120,9 @@ def test_set_target_from_configuration_holds_the_frame_there(dynamics):
     frame = state.frame(dynamics.model.frame_id("tool0"))
     assert not pose.has_target  # its rotation is not set
     pose.on_insert(state, 0.0)  # captures the rotation only
-    np.testing.assert_allclose(pose.error(state, 0.0)[:3], [0.3, 0.1, 0.4] - frame.position_in_world)
+    np.testing.assert_allclose(
+        pose.error(state, 0.0)[:3], [0.3, 0.1, 0.4] - frame.position_in_world
+    )
     np.testing.assert_allclose(pose.error(state, 0.0)[3:], 0, atol=1e-12)
     pose.set_target_from_configuration(state)  # both, explicitly
     np.testing.assert_allclose(pose.error(state, 0.0), 0, atol=1e-12)

@@ -30,8 +30,6 @@ from taskstack_mujoco.model import JointMap, body_ids, build_model, load_mujoco
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["MujocoDynamics", "joint_space_terms"]
-
 
 def joint_space_terms(
     model: mujoco.MjModel, data: mujoco.MjData, joints: JointMap, q: np.ndarray, dq: np.ndarray

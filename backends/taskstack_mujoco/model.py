@@ -53,15 +53,6 @@ from taskstack.validation import as_positive
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = [
-    "MIN_MUJOCO",
-    "JointMap",
-    "body_ids",
-    "build_model",
-    "load_mujoco",
-    "mujoco_spec",
-]
-
 #: MuJoCo refuses a body on a joint without mass or inertia (Pinocchio and PyBullet take it): such
 #: a link gets this mass, kg, and diagonal inertia, kg·m², in MuJoCo's spec (reported), a change of
 #: the dynamics far below any tolerance.

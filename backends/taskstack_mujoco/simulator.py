@@ -34,8 +34,6 @@ from taskstack_mujoco.model import build_model, load_mujoco
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["DEFAULT_DT", "MujocoSimulator", "NoDisplayError"]
-
 DEFAULT_DT = 0.002
 
 

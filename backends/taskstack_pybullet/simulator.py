@@ -54,8 +54,6 @@ from taskstack.robots import RobotDescription
 from taskstack.simulation import JointSpaceTerms, SimulatorState
 from taskstack.validation import as_array, as_positive
 
-__all__ = ["DEFAULT_DT", "GRAVITY", "PybulletSimulator"]
-
 DEFAULT_DT = 0.002
 GRAVITY = (0.0, 0.0, -9.81)  # m/s², as pinocchio.Model().gravity
 

@@ -19,8 +19,6 @@ from pathlib import Path
 from taskstack.errors import MissingDependencyError
 from taskstack.robots import RobotDescription, from_urdf
 
-__all__ = ["PANDA_FINGER_JOINTS", "example_robot_data_dir", "panda", "ur5"]
-
 #: The Panda gripper joints, made fixed so that the arm has exactly 7 DOF.
 PANDA_FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 

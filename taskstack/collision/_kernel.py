@@ -16,10 +16,6 @@ import numpy as np
 
 from taskstack._kernels import jacobi_diagonalise
 
-__all__ = [
-    "BOX", "CAPSULE", "HULL", "MAX_FREE", "SPHERE", "pair_derivatives", "smoothed_pairs", "warm_up",
-]  # fmt: skip
-
 #: Free witness directions a pair can have (two per side: a face on each).
 MAX_FREE = 4
 #: Relative threshold of the pseudo-inverse of GᵀPG (as numpy's pinv rcond).

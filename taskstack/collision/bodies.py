@@ -11,8 +11,6 @@ from taskstack.dynamics import read_only
 from taskstack.errors import TaskError, ValueRangeError
 from taskstack.validation import as_array
 
-__all__ = ["Obstacle", "RobotBody"]
-
 _SHAPES = (Sphere, Capsule, Box, ConvexHull)
 
 

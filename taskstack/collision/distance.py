@@ -81,8 +81,6 @@ from taskstack.collision.shapes import (
     Sphere,
 )
 
-__all__ = ["PairDistance", "ShapeTable", "core_vertices", "unit_normals"]
-
 
 @dataclass(frozen=True, eq=False)  # arrays: compared by identity
 class PairDistance:

@@ -38,8 +38,6 @@ from taskstack.collision.shapes import COPLANAR_ANGLE, FEATURE_TOLERANCE, HULL_F
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import TaskError, UnknownFrameError, ValueRangeError
 
-__all__ = ["CollisionModel", "FarPair", "smoothing_length"]
-
 #: EPA tolerance (penetration depth) of coal's requests, m, and its iteration bound. coal's 1e-6
 #: default puts the witness on the wrong feature often enough to make drifts wrong by m/s²
 #: (measured on the Panda's hulls in penetration; 1e-9 costs 15 % more per penetrating pair).

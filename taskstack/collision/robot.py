@@ -41,8 +41,6 @@ from taskstack.collision.shapes import Box, Capsule, ConvexHull, Shape, Sphere
 from taskstack.errors import CollisionGeometryWarning, TaskError, TaskstackError
 from taskstack.robots import RobotDescription
 
-__all__ = ["RobotGeometry", "enclosing_capsule", "robot_geometry"]
-
 #: How close a sphere's centre must be to a cylinder's end, and its radius to the cylinder's, for
 #: the three to be read as one capsule, relative to the radius (URDFs round their numbers: the
 #: Franka hand's spheres are 0.08 mm off its tilted cylinder's ends, 0.2 % of the radius).

@@ -21,8 +21,6 @@ from taskstack.dynamics import read_only
 from taskstack.errors import TaskError, ValueRangeError
 from taskstack.validation import as_positive
 
-__all__ = ["Box", "Capsule", "ConvexHull", "RobotShape", "Shape", "Sphere"]
-
 #: Witness coordinates closer than this to a capsule end or a box face count as on it, m.
 FEATURE_TOLERANCE = 1e-7
 #: A hull's witness closer than this to a face's plane counts as on that face, m. coal's witnesses

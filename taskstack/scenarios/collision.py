@@ -36,8 +36,6 @@ from taskstack.scenarios import Scenario, ScenarioContext
 from taskstack.stack import Level, Stack
 from taskstack.tasks import CollisionAvoidance, JointPosture, Pose
 
-__all__ = ["COLLISION", "VerticalArc", "collision_path", "collision_stack", "obstacle_for"]
-
 #: Arc length of the tool's path, m.
 ARC_LENGTH = 0.6
 #: Path timing, s.

@@ -65,32 +65,6 @@ from taskstack.scenarios import Scenario, ScenarioContext, ScenarioResult
 from taskstack.stack import Level, Stack
 from taskstack.tasks import JointLimits, JointPosture, Orientation, Position, TaskBase
 
-__all__ = [
-    "BEYOND_RANGE",
-    "EXPERIMENTS",
-    "JOINT_LIMIT",
-    "LIMIT_AND_SINGULARITY",
-    "PAPER_BUFFER",
-    "PAPER_LIMIT",
-    "SCENARIOS",
-    "SETUPS",
-    "SINGULARITY",
-    "TIMELINES",
-    "Setup",
-    "SingularSplit",
-    "ThereAndBack",
-    "Timeline",
-    "in_buffer",
-    "paper_figure",
-    "paper_limits",
-    "paper_scenario",
-    "paper_stack",
-    "register",
-    "setup",
-    "singular_split",
-    "velocity_reversals",
-]
-
 #: The paper's joint limits (±, rad) and buffer width β (rad), §6.1.
 PAPER_LIMIT, PAPER_BUFFER = 0.78, 0.15
 #: The paper's limit window is centred on q = 0 (for arm6's 6 joints: straight up).

@@ -31,8 +31,6 @@ from taskstack.stack import Level, Stack
 from taskstack.tasks import CollisionAvoidance, JointPosture, JointVelocityLimits, Pose
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 
-__all__ = ["SELF_COLLISION", "reach_in_stack", "self_and_table", "table"]
-
 #: Safety distance and buffer of every pair, m.
 SAFETY, BUFFER = 0.03, 0.07
 #: The tool's target: this fraction of its start distance from the base axis, m above the table.

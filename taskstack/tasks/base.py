@@ -37,7 +37,7 @@ Controller captures a target left unset when the task enters its stack (:meth:`T
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -228,7 +228,9 @@ class TaskBase(ABC):
         self,
         label: str,
         state: DynamicsState,
-        parts: tuple[object, object, object, object, object, object, object, tuple[str, ...]],
+        parts: tuple[
+            Any, Any, Any, Any, Any, Any, Any, tuple[str, ...]
+        ],  # as computed: checked here
     ) -> TaskEvaluation:
         """Check what a subclass computed and derive f̂ = f* + J A⁻¹ (b + g) − J̇ q̇ (not for a block
         at h = 0, which the engine leaves out: its compensated command is None)."""

@@ -50,8 +50,6 @@ from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 from taskstack.validation import as_positive
 
-__all__ = ["CollisionAvoidance"]
-
 #: Safety distance d_s, m: h = 1 at or below it.
 DEFAULT_SAFETY = 0.05
 #: Buffer width β_d beyond the safety distance, m: h = 0 from d_s + β_d.
@@ -102,7 +100,8 @@ class CollisionAvoidance(TaskGroup):
         super().__init__(name=name)
         from_geometry: tuple[tuple[str, str], ...] = ()
         if isinstance(bodies, RobotGeometry):
-            bodies, from_geometry = bodies.bodies, bodies.self_pairs
+            from_geometry = bodies.self_pairs
+            bodies = bodies.bodies
         self.bodies = _sequence_of("bodies", bodies, RobotBody)
         self.obstacles = _sequence_of("obstacles", obstacles, Obstacle)
         pairs = _sequence_of("self_pairs", self_pairs, Sequence)

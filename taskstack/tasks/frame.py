@@ -50,7 +50,7 @@ class _FrameTask(Task):
 
     _rows: slice
 
-    def __init__(self, frame: str, *, name: str | None, singular: bool = True) -> None:
+    def __init__(self, frame: str, *, name: str | None = None, singular: bool = True) -> None:
         if not isinstance(frame, str) or not frame:
             raise TaskError(f"frame must be a frame name (str), got {frame!r}")
         if not isinstance(singular, bool):
@@ -89,6 +89,8 @@ class _TrackedFrameTask(_FrameTask):
 
     tracking: Tracking
     _units: tuple[str, ...]
+    #: (state, t, error, sample) of the last tick: error and command share one sampling.
+    _memo: tuple[DynamicsState, float, np.ndarray, ReferenceSample] | None = None
 
     @abstractmethod
     def _measured(self, frame: FrameState) -> np.ndarray:
@@ -99,7 +101,7 @@ class _TrackedFrameTask(_FrameTask):
         """The error target − actual (3,)."""
 
     def _tracked(self, state: DynamicsState, t: float) -> tuple[np.ndarray, ReferenceSample]:
-        memo = getattr(self, "_memo", None)
+        memo = self._memo
         if memo is None or memo[0] is not state or memo[1] != t:
             frame = state.frame(self._frame_id)
             sample = self.tracking.sample(t)
@@ -312,7 +314,7 @@ class Pose(_FrameTask):
         rotation = self.orientation.coordinates(state, t)
         return Coordinates(
             np.concatenate([position.actual, rotation.actual]),
-            np.concatenate([position.desired, rotation.desired]),  # type: ignore[list-item]
+            np.concatenate([position.desired, rotation.desired]),
             position.units + rotation.units,
         )
 

@@ -25,8 +25,6 @@ from taskstack.tasks.base import TaskBase, TaskGroup, TaskPart
 from taskstack.tasks.tracking import DEFAULT_KP, DEFAULT_KV
 from taskstack.validation import PerJoint, as_joint_names, as_positive, per_joint
 
-__all__ = ["JointLimits", "JointVelocityLimits", "Limits"]
-
 #: The paper's buffer width, rad.
 DEFAULT_BUFFER = 0.15
 

@@ -24,17 +24,6 @@ from taskstack.robots import RobotDescription, load
 from taskstack.tasks import Task, TaskBase
 from taskstack.tasks.base import TaskEvaluation
 
-__all__ = [
-    "RobotConformance",
-    "SimulatorConformance",
-    "TaskConformance",
-    "check_robot_description",
-    "check_simulator",
-    "check_task",
-    "random_state",
-    "registered",
-]
-
 #: Finite-difference step, rad (rad/s for a velocity-level task).
 FD_STEP = 1e-6
 #: Largest |J v − FD| and |drift − FD| taken, in the task's units per rad (per rad/s).
@@ -394,7 +383,10 @@ def _finite_differences(
         for part, ev in parts:
             if part not in plus or part not in minus:
                 raise ConformanceError(f"{where}: block {part!r} disappears {h:g} rad away")
-            fd = -(plus[part].error - minus[part].error) / (2 * h)
+            e_plus, e_minus = plus[part].error, minus[part].error
+            if e_plus is None or e_minus is None:
+                raise ConformanceError(f"{where}: block {part!r} has no error {h:g} rad away")
+            fd = -(e_plus - e_minus) / (2 * h)
             err = float(np.abs(ev.jacobian @ v - fd).max(initial=0.0))
             _expect(
                 err <= tolerance,

@@ -9,8 +9,6 @@ from taskstack.scenarios.paper import paper_limits, paper_scenario, paper_stack,
 from taskstack.stack import Stack
 from taskstack_potential_field.task import DEFAULT_ETA, DEFAULT_INFLUENCE, PotentialFieldLimits
 
-__all__ = ["POTENTIAL_FIELD", "potential_field"]
-
 
 def potential_field(context: ScenarioContext) -> Stack:
     """The paper's 6.1 "beyond" motion, limits ±0.78 rad as there, the field's η = 0.5 rad⁴/s²

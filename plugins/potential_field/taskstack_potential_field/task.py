@@ -49,14 +49,6 @@ from taskstack.validation import (
     per_joint,
 )
 
-__all__ = [
-    "DEFAULT_CLAMP_RATIO",
-    "DEFAULT_ETA",
-    "DEFAULT_INFLUENCE",
-    "PotentialFieldLimits",
-    "repulsive_acceleration",
-]
-
 #: The paper's gain η, rad⁴/s².
 DEFAULT_ETA = 0.5
 #: The paper's influence distance ρ₀, rad.
