@@ -35,6 +35,7 @@ plugins:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - "Concepts: levels, activations and IDVA": concepts.md
   - Tutorials:
       - Inserting, removing and moving tasks: tutorial-transitions.md
       - Bringing your own robot: tutorial-robot.md
@@ -51,6 +52,7 @@ not_in_nav: |
   figures/**
 exclude_docs: |
   generate_paper.py
+  generate_concepts.py
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -8,6 +8,7 @@ import contextlib
 import io
 import os
 import re
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -55,3 +56,21 @@ def test_every_snippet_runs_and_prints_what_the_page_shows(page):
                 f"{page.name}: printed\n{out.getvalue()}"
             )
     assert ran
+
+
+def test_the_concepts_figures_are_generated_and_committed(tmp_path, capsys):
+    """docs/generate_concepts.py writes every figure of docs/concepts.md (PNGs, from taskstack's
+    own activation functions and a short run); the committed ones exist and the page shows them."""
+    script = runpy.run_path(str(ROOT / "docs" / "generate_concepts.py"))
+    assert script["main"](["--out", str(tmp_path)]) == 0
+    names = script["NAMES"]
+    printed = capsys.readouterr().out
+    page = (ROOT / "docs" / "concepts.md").read_text(encoding="utf-8")
+    for name in names:
+        written = tmp_path / name
+        assert written.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert written.stat().st_size > 5_000, name  # a drawn figure, not an empty canvas
+        assert f"wrote {written}" in printed
+        assert (ROOT / "docs" / "figures" / "concepts" / name).is_file(), f"{name} not committed"
+        assert f"](figures/concepts/{name})" in page, f"concepts.md does not show {name}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
