@@ -38,6 +38,7 @@ nav:
   - "Concepts: levels, activations and IDVA": concepts.md
   - Tutorials:
       - Inserting, removing and moving tasks: tutorial-transitions.md
+      - Joint limits, singularities and collisions: tutorial-constraints.md
       - Bringing your own robot: tutorial-robot.md
   - Guides:
       - Writing a plugin: plugins.md
