@@ -39,6 +39,7 @@ nav:
   - Tutorials:
       - Inserting, removing and moving tasks: tutorial-transitions.md
       - Joint limits, singularities and collisions: tutorial-constraints.md
+      - Swapping simulators: tutorial-simulators.md
       - Reading a run: tutorial-reading-a-run.md
       - Bringing your own robot: tutorial-robot.md
   - Guides:
