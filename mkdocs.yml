@@ -35,8 +35,12 @@ plugins:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - "Concepts: levels, activations and IDVA": concepts.md
   - Tutorials:
       - Inserting, removing and moving tasks: tutorial-transitions.md
+      - Joint limits, singularities and collisions: tutorial-constraints.md
+      - Swapping simulators: tutorial-simulators.md
+      - Reading a run: tutorial-reading-a-run.md
       - Bringing your own robot: tutorial-robot.md
   - Guides:
       - Writing a plugin: plugins.md
@@ -51,6 +55,7 @@ not_in_nav: |
   figures/**
 exclude_docs: |
   generate_paper.py
+  generate_concepts.py
 validation:
   omitted_files: warn
   absolute_links: warn
