@@ -41,6 +41,7 @@ nav:
       - Joint limits, singularities and collisions: tutorial-constraints.md
       - Swapping simulators: tutorial-simulators.md
       - Reading a run: tutorial-reading-a-run.md
+      - Writing a custom task: tutorial-custom-task.md
       - Bringing your own robot: tutorial-robot.md
   - Guides:
       - Writing a plugin: plugins.md
