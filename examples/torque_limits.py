@@ -48,9 +48,9 @@ def step_run(torque_limits: str, saturate: bool) -> None:
     position.set_target(start + STEP)
     simulator = registry().simulators.get_obj("integrator")(robot)
     log = run(controller, simulator, duration=1.5, saturate=saturate)
-    metrics = summarize(log, controller.model)
-    limit = controller.torque_limits.limit  # the controller's limits (LIMITS over the URDF's)
-    ratio = float((np.abs(log.tau) / limit).max())
+    # the controller's limits (LIMITS over the URDF's), not the URDF's alone
+    metrics = summarize(log, controller.model, controller.torque_limits.limit)
+    ratio = metrics.torque_limit_ratio
     name = f"{torque_limits}{', saturating' if saturate else ''}"
     print(f"{name}:")
     over = metrics.ticks_over_torque_limit  # ticks the stack asked for more, before enforcing

@@ -7,9 +7,11 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from taskstack.dynamics import ModelInfo
 from taskstack.log import RunLog
+from taskstack.validation import as_array
 
 
 @dataclass(frozen=True)
@@ -177,8 +179,19 @@ def _finite_or_none(value: object) -> object:
     return value
 
 
-def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
-    """The RunMetrics of ``log`` for a robot described by ``model`` (joint order must match)."""
+def summarize(
+    log: RunLog, model: ModelInfo, effort_limit: ArrayLike | None = None
+) -> RunMetrics:
+    """The RunMetrics of ``log`` for a robot described by ``model`` (joint order must match).
+
+    ``effort_limit``: the torque limits (n,), N·m, the run's controller used
+    (``controller.torque_limits.limit``: the URDF's with ``Controller(effort_limits=...)``
+    over them); None: the model's (the URDF's)."""
+    limit = (
+        model.effort_limit
+        if effort_limit is None
+        else as_array("effort_limit", effort_limit, (model.nv,))
+    )
     period = float(np.median(np.diff(log.time))) if len(log.time) > 1 else 0.0
     margin = np.minimum(log.q - model.position_lower, model.position_upper - log.q).min(axis=0)
     max_tau = np.abs(log.tau).max(axis=0)
@@ -207,7 +220,7 @@ def summarize(log: RunLog, model: ModelInfo) -> RunMetrics:
         ticks=len(log.time),
         max_torque_step=log.max_torque_step(),
         max_torque=dict(zip(log.joint_names, map(float, max_tau), strict=True)),
-        torque_limit_ratio=float((max_tau / model.effort_limit).max()),
+        torque_limit_ratio=float((max_tau / limit).max()),
         joint_limit_margin=dict(zip(log.joint_names, map(float, margin), strict=True)),
         tasks=tasks,
         max_subsets_evaluated=int(log.subsets.max()) if len(log.subsets) else 0,

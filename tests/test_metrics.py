@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from taskstack.errors import ShapeError
 from taskstack.log import RunLog
 from taskstack.metrics import summarize
 
@@ -36,6 +37,11 @@ def test_summarize(dynamics):
     assert metrics.ticks == ticks and metrics.duration == pytest.approx(0.02)
     assert metrics.max_torque_step == 75.0 and metrics.max_torque["base_yaw"] == 75.0
     assert metrics.torque_limit_ratio == pytest.approx(0.5)
+    weaker = np.array(model.effort_limit)
+    weaker[0] = 100.0  # the controller's own limits (Controller(effort_limits=...)), N·m
+    assert summarize(log, model, weaker).torque_limit_ratio == pytest.approx(0.75)
+    with pytest.raises(ShapeError, match=r"effort_limit must have shape \(6,\)"):
+        summarize(log, model, [1.0])
     assert metrics.joint_limit_margin["shoulder_pitch"] == pytest.approx(0.05)
     task = metrics.tasks["p"]
     assert task.rms_error == pytest.approx(np.sqrt(np.mean(np.arange(5, ticks) ** 2)))  # fully on

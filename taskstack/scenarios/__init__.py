@@ -187,7 +187,7 @@ def run_scenario(
         if viewer is not None:
             viewer.close()
         sim.close()
-    metrics = summarize(log, controller.model)
+    metrics = summarize(log, controller.model, controller.torque_limits.limit)
     files: list[Path] = []
     if folder is not None:
         files = _write_outputs(folder, log, controller, summary, metrics)
@@ -212,7 +212,8 @@ def _write_outputs(
     files = [log.save_npz(folder / "log.npz"), log.save_csv(folder / "log.csv")]
     if len(log.time) == 0:
         return files
-    metrics = summarize(log, controller.model) if metrics is None else metrics
+    if metrics is None:
+        metrics = summarize(log, controller.model, controller.torque_limits.limit)
     (folder / "metrics.json").write_text(
         json.dumps({**summary, **metrics.as_dict()}, indent=2, allow_nan=False) + "\n",
         encoding="utf-8",
