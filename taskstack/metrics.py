@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,6 +35,8 @@ class TaskMetrics:
             "velocity_limit") deepest excursion into its buffer, the largest |error| while h > 0
             (rad, rad/s; h = 1 at the limit itself); NaN for tracking or if never measured.
         closest_time: when that was, s (NaN if undefined).
+        by_unit: for a task whose coordinates mix units (a Pose: m and rad), the error figures of
+            each unit's rows alone, unit → (rms, max, final); empty otherwise.
     """
 
     rms_error: float
@@ -46,6 +48,24 @@ class TaskMetrics:
     full_time: float = 0.0
     closest: float = float("nan")
     closest_time: float = float("nan")
+    by_unit: dict[str, ErrorFigures] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ErrorFigures:
+    """Error figures of some of a task's rows over the ticks it was fully on: rms, max and
+    final of their norm, in their unit."""
+
+    rms: float
+    max: float
+    final: float
+
+    @classmethod
+    def of(cls, norms: np.ndarray) -> ErrorFigures:
+        """From the error norms of the ticks at h = 1 (NaN figures when there are none)."""
+        if not norms.size:
+            return cls(float("nan"), float("nan"), float("nan"))
+        return cls(float(np.sqrt(np.mean(norms**2))), float(norms.max()), float(norms[-1]))
 
 
 @dataclass(frozen=True)
@@ -109,13 +129,17 @@ class RunMetrics:
             lines.append(f"  {joint:<16} {tau:9.3f} {self.joint_limit_margin[joint]:12.4f}")
         tracking = {n: t for n, t in self.tasks.items() if t.kind == "tracking"}
         if tracking:
-            width = max(22, *(len(n) for n in tracking))
+            width = max(22, *(len(n) + 6 for n in tracking))
             lines.append(f"{'task':<{width + 2}} rms error   max error   final error   active [s]")
             for name, task in tracking.items():
-                lines.append(
-                    f"  {name:<{width}} {_sci(task.rms_error)}   {_sci(task.max_error)}   "
-                    f"{_sci(task.final_error)}     {task.active_time:.3f}"
-                )
+                rows = [(name, ErrorFigures(task.rms_error, task.max_error, task.final_error))]
+                if task.by_unit:  # mixed units: each unit's rows, not their norm together
+                    rows = [(f"{name} [{u}]", f) for u, f in task.by_unit.items()]
+                for label, f in rows:
+                    lines.append(
+                        f"  {label:<{width}} {_sci(f.rms)}   {_sci(f.max)}   {_sci(f.final)}     "
+                        f"{task.active_time:.3f}"
+                    )
         lines.extend(self._constraint_lines())
         return "\n".join(lines)
 
@@ -200,14 +224,23 @@ def summarize(
     for name in log.task_names:
         h = np.nan_to_num(log.activation[name])
         error = log.error.get(name)
-        norms = np.array([]) if error is None else np.linalg.norm(error[h == 1.0], axis=1)
-        norms = norms[np.isfinite(norms)]
+        on = np.empty((0, 0)) if error is None else error[h == 1.0]
+        on = on[np.all(np.isfinite(on), axis=1)] if on.size else on
+        figures = ErrorFigures.of(np.linalg.norm(on, axis=1) if on.size else np.array([]))
+        units = log.x_units.get(name, ())
+        by_unit = {}
+        if len(set(units)) > 1 and error is not None and error.shape[1] == len(units):
+            for unit in dict.fromkeys(units):  # in order of appearance
+                rows = [i for i, u in enumerate(units) if u == unit]
+                norms = np.linalg.norm(on[:, rows], axis=1) if on.size else np.array([])
+                by_unit[unit] = ErrorFigures.of(norms)
         kind = log.kinds.get(name, "tracking")
         closest, when = _closest(log, model, name, kind)
         tasks[name] = TaskMetrics(
-            rms_error=float(np.sqrt(np.mean(norms**2))) if norms.size else float("nan"),
-            max_error=float(norms.max()) if norms.size else float("nan"),
-            final_error=float(norms[-1]) if norms.size else float("nan"),
+            rms_error=figures.rms,
+            max_error=figures.max,
+            final_error=figures.final,
+            by_unit=by_unit,
             active_time=float(np.count_nonzero(h > 0) * period),
             kind=kind,
             peak_activation=float(h.max()) if h.size else 0.0,

@@ -189,6 +189,13 @@ def _task_problem(name: str, obj: object) -> str:
             f"{obj!r} is not a task class; register a subclass of taskstack.tasks.Task (one "
             "block) or TaskGroup (several), the class itself, not an instance"
         )
+    missing = sorted(getattr(obj, "__abstractmethods__", ()))
+    if missing:
+        return (
+            f"{obj.__name__} is abstract: it does not write {', '.join(missing)} (a Task writes "
+            "jacobian(state), drift(state) and error(state, t) or command(state, t); a "
+            "TaskGroup writes parts(state, t))"
+        )
     example = inspect.getattr_static(obj, "example")
     if not isinstance(example, classmethod):
         return (

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,33 @@ def test_constraints_are_summarised_by_how_close_they_came(dynamics, tmp_path):
     assert f"deepest into its buffer 0.09 rad ({joint}, t = 1.000 s)" in table
     loaded = RunLog.load(log.save_npz(tmp_path / "log.npz"))
     assert loaded.kinds == log.kinds
+
+
+def test_a_task_mixing_units_gets_figures_per_unit(dynamics):
+    """A pose's error norm mixes m and rad: the summary gives each unit's rows on their own."""
+    ticks = 4
+    error = np.zeros((ticks, 6))
+    error[:, 0] = [0.3, 0.4, 0.0, 0.003]  # m
+    error[:, 4] = [0.0, 0.0, 0.02, 0.001]  # rad
+    log = RunLog(
+        np.arange(ticks) * 0.002,
+        np.zeros((ticks, 6)),
+        np.zeros((ticks, 6)),
+        np.zeros((ticks, 6)),
+        joint_names=dynamics.model.joint_names,
+        activation={"pose": np.r_[0.5, np.ones(3)], "plain": np.ones(ticks)},
+        error={"pose": error, "plain": error[:, :3]},
+        x_units={"pose": ("m",) * 3 + ("rad",) * 3, "plain": ("m",) * 3},
+    )
+    metrics = summarize(log, dynamics.model)
+    pose = metrics.tasks["pose"]
+    assert set(pose.by_unit) == {"m", "rad"} and metrics.tasks["plain"].by_unit == {}
+    position, rotation = pose.by_unit["m"], pose.by_unit["rad"]
+    assert position.max == pytest.approx(0.4) and position.final == pytest.approx(0.003)
+    assert position.rms == pytest.approx(np.sqrt((0.4**2 + 0.003**2) / 3))  # ticks at h = 1
+    assert rotation.max == pytest.approx(0.02) and rotation.final == pytest.approx(0.001)
+    assert pose.final_error == pytest.approx(np.hypot(0.003, 0.001))  # the mixed norm, kept
+    table = metrics.table()
+    assert "\n  pose [m] " in table and "\n  pose [rad] " in table
+    assert not re.search(r"\n  pose +\d", table)  # no row of the mixed norm
+    assert metrics.as_dict()["tasks"]["pose"]["by_unit"]["rad"]["max"] == pytest.approx(0.02)

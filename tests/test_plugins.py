@@ -10,7 +10,7 @@ import pytest
 
 from taskstack.errors import RegistryError, UnknownNameError
 from taskstack.plugins import DISABLE_ENV, build_registry, hookimpl, registry
-from taskstack.tasks import JointPosture, TaskBase
+from taskstack.tasks import JointPosture, Task, TaskBase
 
 
 def test_builtins_come_through_the_entry_point_group():
@@ -126,3 +126,21 @@ def test_common_plugin_mistakes_are_named():
 
     with pytest.raises(RegistryError, match=r"is not a task class.*the class itself"):
         build_registry([_plugin(taskstack_register_tasks=register_instance)])
+
+    class Unfinished(Task):  # no Jacobian, no drift
+        dim = 1
+
+        def error(self, state, t):
+            return np.zeros(1)
+
+        @classmethod
+        def example(cls, model):
+            return cls()
+
+    def register_abstract(registry):
+        registry.tasks.add("unfinished", Unfinished)
+
+    with pytest.raises(
+        RegistryError, match=r"Unfinished is abstract: it does not write drift, jacobian"
+    ):
+        build_registry([_plugin(taskstack_register_tasks=register_abstract)])

@@ -456,7 +456,7 @@ EXPERIMENTS = {
 def paper_figure(result: ScenarioResult, path: Path) -> Path:
     """The analogue of the paper's figure: the guarded joint (angle with its buffer and limit,
     velocity, activation), σ and h of the singular direction, and the tool's x, y, z (desired
-    dashed, actual solid)."""
+    dashed, actual solid, in mm from where the tool starts); legends right of the panels."""
     from taskstack.plots import _pyplot
     from taskstack.robots import load
 
@@ -471,9 +471,13 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
     if log.singular_values:
         panels += ["sigma", "h"]
     panels += ["x", "y", "z"]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 1.35 * len(panels)), sharex=True)
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(8, 1.35 * len(panels)), sharex=True, layout="constrained"
+    )
     t = log.time
     tool = robot.tool_frame
+    outside = {"fontsize": 6, "loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
+    start = log.x_desired[f"position:{tool}"][0]
     for ax, panel in zip(axes, panels, strict=True):
         if panel in ("angle", "velocity", "activation"):
             j = log.joint_names.index(spec.joint)
@@ -491,7 +495,7 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
                     edge, color="k", linestyle="--", linewidth=0.8, label=f"buffer {edge:.2f}"
                 )
                 ax.set_ylabel(f"{spec.joint}\n[rad]", fontsize=7)
-                ax.legend(fontsize=6, loc="best")
+                ax.legend(**outside)
             elif panel == "velocity":
                 ax.plot(t, log.dq[:, j], color="C1")
                 ax.set_ylabel("velocity\n[rad/s]", fontsize=7)
@@ -504,25 +508,30 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
                         ax.plot(t, np.nan_to_num(h), label=name.split(":", 1)[1])
                 ax.set_ylim(-0.05, 1.05)
                 ax.set_ylabel("activation h", fontsize=7)
-                ax.legend(fontsize=6, loc="best")
+                ax.legend(**outside)
         elif panel == "sigma":
-            ax.plot(t, log.singular_values["position"][:, 0], color="C3")
-            ax.axhline(spec.sigma_high, color="k", linestyle="--", linewidth=0.8)
-            ax.axhline(spec.sigma_low, color="k", linestyle=":", linewidth=0.8)
+            ax.plot(t, log.singular_values["position"][:, 0], color="C3", label="smallest σ")
+            ax.axhline(spec.sigma_high, color="k", linestyle="--", linewidth=0.8, label="σ_hi")
+            ax.axhline(spec.sigma_low, color="k", linestyle=":", linewidth=0.8, label="σ_lo")
             ax.set_ylabel("σ min\n[1/kg]", fontsize=7)
+            ax.legend(**outside)
         elif panel == "h":
             ax.plot(t, log.singular_activation["position"][:, 0], color="C3")
             ax.set_ylim(-0.05, 1.05)
             ax.set_ylabel("h(σ)", fontsize=7)
         else:
             i = "xyz".index(panel)
-            ax.plot(t, log.x_desired[f"position:{tool}"][:, i], "--", color="k", linewidth=0.9)
-            ax.plot(t, log.x[f"position:{tool}"][:, i], color="C0")
-            ax.set_ylabel(f"{panel} [m]", fontsize=7)
+            desired = 1000 * (log.x_desired[f"position:{tool}"][:, i] - start[i])
+            actual = 1000 * (log.x[f"position:{tool}"][:, i] - start[i])
+            ax.plot(t, desired, "--", color="k", linewidth=0.9, label="desired")
+            ax.plot(t, actual, color="C0", label="actual")
+            ax.set_ylabel(f"tool {panel} [mm]\nfrom {start[i]:.3f} m", fontsize=7)
+            ax.ticklabel_format(axis="y", useOffset=False)
+            if panel == "x":
+                ax.legend(**outside)
         ax.tick_params(labelsize=7)
-    axes[-1].set_xlabel("time [s]  (tool: dashed desired, solid actual)", fontsize=7)
+    axes[-1].set_xlabel("time [s]", fontsize=7)
     fig.suptitle(f"{result.scenario} — {result.robot} on {result.simulator}", fontsize=9)
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
