@@ -102,10 +102,12 @@ class TargetError(TaskError):
     ``set_target_from_configuration``; a Controller captures unset targets at insertion)."""
 
     @classmethod
-    def missing(cls, task: str) -> TargetError:
-        """The error for ``task`` (e.g. "task 'pose:tool0'") evaluated without a target."""
+    def missing(cls, task: str, *, set_target: bool = True) -> TargetError:
+        """The error for ``task`` (e.g. "task 'pose:tool0'") evaluated without a target;
+        ``set_target``: whether the task has a ``set_target`` method to name."""
+        setter = "call set_target(...), " if set_target else ""
         return cls(
-            f"{task} has no target: pass one when building it, call set_target(...), or "
+            f"{task} has no target: pass one when building it, {setter}or "
             "set_target_from_configuration(state) (a Controller does this when the task enters "
             "its stack)"
         )

@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from taskstack.dynamics import ModelInfo
+from taskstack.errors import ShapeError, ValueRangeError
 from taskstack.log import RunLog
-from taskstack.validation import as_array
 
 
 @dataclass(frozen=True)
@@ -211,11 +211,7 @@ def summarize(
     ``effort_limit``: the torque limits (n,), N·m, the run's controller used
     (``controller.torque_limits.limit``: the URDF's with ``Controller(effort_limits=...)``
     over them); None: the model's (the URDF's)."""
-    limit = (
-        model.effort_limit
-        if effort_limit is None
-        else as_array("effort_limit", effort_limit, (model.nv,))
-    )
+    limit = model.effort_limit if effort_limit is None else _effort_limit(effort_limit, model.nv)
     period = float(np.median(np.diff(log.time))) if len(log.time) > 1 else 0.0
     margin = np.minimum(log.q - model.position_lower, model.position_upper - log.q).min(axis=0)
     max_tau = np.abs(log.tau).max(axis=0)
@@ -264,6 +260,16 @@ def summarize(
         velocity_limit_ratio=float(speed.max()) if speed.size else 0.0,
         ticks_over_velocity_limit=int(np.count_nonzero((speed > 1.0).any(axis=1))),
     )
+
+
+def _effort_limit(value: ArrayLike, n: int) -> np.ndarray:
+    """Torque limits (n,), N·m, each > 0; inf: none (as TorqueLimits takes them)."""
+    limit = np.asarray(value, dtype=float)
+    if limit.shape != (n,):
+        raise ShapeError(f"effort_limit must have shape ({n},), got {limit.shape}")
+    if not np.all(limit > 0):  # NaN fails too
+        raise ValueRangeError(f"effort_limit must be > 0 (inf: no limit), got {limit}")
+    return limit
 
 
 def _closest(log: RunLog, model: ModelInfo, name: str, kind: str) -> tuple[float, float]:

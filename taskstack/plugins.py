@@ -182,7 +182,7 @@ class HookSpecs:
 
 def _task_problem(name: str, obj: object) -> str:
     """What is wrong with a class registered as a task ("" if nothing)."""
-    from taskstack.tasks import TaskBase
+    from taskstack.tasks import Task, TaskBase
 
     if not (isinstance(obj, type) and issubclass(obj, TaskBase)):
         return (
@@ -195,6 +195,11 @@ def _task_problem(name: str, obj: object) -> str:
             f"{obj.__name__} is abstract: it does not write {', '.join(missing)} (a Task writes "
             "jacobian(state), drift(state) and error(state, t) or command(state, t); a "
             "TaskGroup writes parts(state, t))"
+        )
+    if issubclass(obj, Task) and obj.command is Task.command and obj.error is Task.error:
+        return (
+            f"{obj.__name__} writes neither command(state, t) nor error(state, t) (from which "
+            "the base derives a PD command): write one of them"
         )
     example = inspect.getattr_static(obj, "example")
     if not isinstance(example, classmethod):

@@ -224,13 +224,17 @@ class Stack:
 
     def enter(self, state: DynamicsState, t: float) -> None:
         """Call :meth:`~taskstack.tasks.TaskBase.on_insert` of every task at its first tick in the
-        stack (its ramp above 0 at ``t``), where it captures a target left unset. Called once per
-        tick by the Controller, with the tick's state, before the tasks are evaluated."""
+        stack (its ramp above 0 at ``t``), where it captures a target left unset; a task already
+        in whose target was unset since (``set_target(None)``) holds where it is now. Called once
+        per tick by the Controller, with the tick's state, before the tasks are evaluated."""
         for level in self._levels:
             for entry in level._entries:
-                if not entry.inserted and entry.value(t) > 0.0:
-                    entry.task.on_insert(state, t)
-                    entry.inserted = True
+                if entry.value(t) > 0.0:
+                    if not entry.inserted:
+                        entry.task.on_insert(state, t)
+                        entry.inserted = True
+                    elif not entry.task.has_target:
+                        entry.task.set_target_from_configuration(state)
 
     def active(self, t: float) -> list[list[ActiveTask]]:
         """Per level, the tasks with their ramp activation at time ``t``, s (a pure query; ramps

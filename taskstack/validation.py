@@ -16,7 +16,7 @@ expected and what was given::
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence, Set
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -122,9 +122,10 @@ def as_in_interval(
     return x
 
 
-def as_joint_names(joints: Sequence[str] | None, name: str = "joints") -> tuple[str, ...] | None:
-    """``joints`` checked: None (every joint), or a non-empty sequence of distinct joint names
-    (resolved against a model later, by ``ModelInfo.joint_id``, which lists the joints)."""
+def as_joint_names(joints: Iterable[str] | None, name: str = "joints") -> tuple[str, ...] | None:
+    """``joints`` checked: None (every joint), or a non-empty ordered collection (list, tuple,
+    array, generator) of distinct joint names, as a tuple (resolved against a model later, by
+    ``ModelInfo.joint_id``, which lists the joints)."""
     if joints is None:
         return None
     if isinstance(joints, str):
@@ -132,17 +133,22 @@ def as_joint_names(joints: Sequence[str] | None, name: str = "joints") -> tuple[
             f"{name} must be a sequence of joint names, got the string {joints!r} "
             f"(write [{joints!r}])"
         )
+    if isinstance(joints, Set | Mapping) or not isinstance(joints, Iterable):
+        raise TaskError(
+            f"{name} must be an ordered sequence of joint names (a list or a tuple), got "
+            f"{type(joints).__name__} {joints!r}"
+        )
+    names = tuple(str(j) if isinstance(j, str) else j for j in joints)  # numpy str_ → str
     if (
-        not isinstance(joints, Sequence)
-        or not joints
-        or not all(isinstance(j, str) and j for j in joints)
-        or len(set(joints)) != len(joints)
+        not names
+        or not all(isinstance(j, str) and j for j in names)
+        or len(set(names)) != len(names)
     ):
         raise TaskError(
             f"{name} must be a non-empty sequence of distinct joint names (or None: every joint), "
-            f"got {joints!r}"
+            f"got {list(names)!r}"
         )
-    return tuple(joints)
+    return names
 
 
 def per_joint(name: str, spec: PerJoint, model: ModelInfo, default: ArrayLike) -> np.ndarray:

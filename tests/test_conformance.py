@@ -45,41 +45,59 @@ class _Height(Task):
 
     dim = 1
     sign = 1.0
+    scale = 1.0  # the unit: 1 for m, 1000 for mm
 
     def __init__(self, frame: str = "tool0") -> None:
         self.frame = frame
         super().__init__()
+        self.height: float | None = None
 
     @classmethod
     def example(cls, model):
         return cls(model.frame_names[-1])
 
+    @property
+    def has_target(self):
+        return self.height is not None
+
+    def set_target_from_configuration(self, state):
+        self.height = self.scale * state.frame(self.model.frame_id(self.frame)).position_in_world[2]
+
     def on_bind(self, model):
         self._fid = model.frame_id(self.frame)
-        self._target = None
 
     def frames(self):
         return (self._fid,)
 
     def jacobian(self, state):
-        return self.sign * state.frame(self._fid).jacobian_in_world[2:3]
+        return self.sign * self.scale * state.frame(self._fid).jacobian_in_world[2:3]
 
     def drift(self, state):
-        return state.frame(self._fid).drift_in_world[2:3]
-
-    def command(self, state, t):
-        return -10.0 * self.error(state, t)
+        return self.scale * state.frame(self._fid).drift_in_world[2:3]
 
     def error(self, state, t):
-        z = state.frame(self._fid).position_in_world[2]
-        if self._target is None:
-            self._target = z
-        return np.array([self._target - z])
+        return np.array([self.height - self.scale * state.frame(self._fid).position_in_world[2]])
 
 
 def test_a_correct_plugin_task_passes():
     report = check_task(_Height)
     assert report.blocks == ("_height",) and report.jacobian_error < 1e-8
+
+
+def test_the_finite_difference_tolerance_is_relative_to_large_values():
+    """In mm (values 1000 × larger) the round-off of the differences is 1000 × larger too: the
+    tolerance scales with the size of J v and of the drift, not only in absolute terms."""
+
+    class HeightMm(_Height):
+        scale = 1000.0
+
+    class WrongHeightMm(HeightMm):
+        sign = 1.001  # 0.1 % off: far beyond round-off at any scale
+
+    report = check_task(HeightMm, "panda")
+    assert report.jacobian_error > 1e-9  # round-off in mm, above what metres would see
+    with pytest.raises(ConformanceError, match=r"WrongHeightMm.*J v differs from the finite"):
+        check_task(WrongHeightMm, "panda")
 
 
 def test_the_kit_names_what_is_wrong():
@@ -118,9 +136,7 @@ def test_a_jumping_activation_is_caught():
     class Step(_Height):
         def activation(self, state, t):
             z = state.frame(self._fid).position_in_world[2]
-            if self._target is None:
-                self._target = z
-            return 1.0 if z > self._target + 0.02 else 0.0
+            return 1.0 if z > self.height + 0.02 else 0.0
 
     with pytest.raises(ConformanceError, match=r"activation jumps by 1"):
         check_task(Step)

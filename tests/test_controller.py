@@ -93,6 +93,17 @@ def test_a_reinserted_task_keeps_its_target_unless_it_is_unset(arm6):
     np.testing.assert_allclose(record.tasks["lock"].error, 0.0, atol=1e-12)  # held anew
 
 
+def test_a_target_unset_in_a_running_stack_holds_where_the_task_is(arm6):
+    posture = JointPosture(arm6.home_q)
+    controller = Controller(arm6, Stack([[posture]]))
+    q = arm6.home_q + 0.1
+    np.testing.assert_allclose(controller.compute(q, np.zeros(6), 0.0).tasks["posture"].error, -0.1)
+    posture.set_target(None)
+    record = controller.compute(q + 0.05, np.zeros(6), 0.002)
+    np.testing.assert_allclose(record.tasks["posture"].error, 0.0, atol=1e-12)  # held there
+    np.testing.assert_allclose(posture.target(controller.state(q), 0.004), q + 0.05)
+
+
 def test_controller_state_sets_targets_from_a_configuration(arm6):
     pose = Pose("tool0")
     controller = Controller(arm6, Stack([[pose], [JointPosture()]]))

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from taskstack.errors import ShapeError
+from taskstack.errors import ShapeError, ValueRangeError
 from taskstack.log import RunLog
 from taskstack.metrics import summarize
 
@@ -44,6 +44,10 @@ def test_summarize(dynamics):
     assert summarize(log, model, weaker).torque_limit_ratio == pytest.approx(0.75)
     with pytest.raises(ShapeError, match=r"effort_limit must have shape \(6,\)"):
         summarize(log, model, [1.0])
+    weaker[0] = np.inf  # no limit on that joint: as TorqueLimits takes it
+    assert summarize(log, model, weaker).torque_limit_ratio == 0.0
+    with pytest.raises(ValueRangeError, match="effort_limit must be > 0"):
+        summarize(log, model, np.zeros(6))
     assert metrics.joint_limit_margin["shoulder_pitch"] == pytest.approx(0.05)
     task = metrics.tasks["p"]
     assert task.rms_error == pytest.approx(np.sqrt(np.mean(np.arange(5, ticks) ** 2)))  # fully on

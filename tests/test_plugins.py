@@ -137,6 +137,25 @@ def test_common_plugin_mistakes_are_named():
         def example(cls, model):
             return cls()
 
+    class Neither(Task):
+        dim = 1
+
+        def jacobian(self, state):
+            return np.zeros((1, 6))
+
+        def drift(self, state):
+            return np.zeros(1)
+
+        @classmethod
+        def example(cls, model):
+            return cls()
+
+    def register_neither(registry):
+        registry.tasks.add("neither", Neither)
+
+    with pytest.raises(RegistryError, match=r"Neither writes neither command\(state, t\) nor"):
+        build_registry([_plugin(taskstack_register_tasks=register_neither)])
+
     def register_abstract(registry):
         registry.tasks.add("unfinished", Unfinished)
 

@@ -17,7 +17,7 @@ from taskstack.errors import (
     ValueRangeError,
 )
 from taskstack.references import MinimumJerk, ReferenceSample, RotationMinimumJerk
-from taskstack.tasks import JointPosture, Orientation, Pose, Position, Task
+from taskstack.tasks import Coordinates, JointPosture, Orientation, Pose, Position, Task
 from taskstack.tasks.frame import rotation_error
 
 
@@ -318,3 +318,80 @@ def test_an_attribute_set_after_the_base_initialiser_is_named():
     ):
         Late("tool0")
     assert Late.__init__ is not None and Late.__mro__[1] is Task
+
+
+def test_gains_of_built_in_tasks_are_their_tracking_gains(dynamics):
+    position = Position("tool0", kp=100.0)
+    np.testing.assert_array_equal(position.kp, [100.0] * 3)
+    position.kp = [1.0, 2.0, 3.0]
+    np.testing.assert_array_equal(position.tracking.kp, [1.0, 2.0, 3.0])
+    pose = Pose("tool0", kv=np.arange(6.0))
+    np.testing.assert_array_equal(pose.kv, np.arange(6.0))
+    pose.kp = 9.0
+    np.testing.assert_array_equal(pose.orientation.tracking.kp, [9.0] * 3)
+    posture = JointPosture()  # every joint: the dimension is known once bound
+    posture.kp = 50.0
+    posture.bind(dynamics.model)
+    np.testing.assert_array_equal(posture.kp, [50.0] * 6)
+    with pytest.raises(ValueRangeError, match="kv must be >= 0"):
+        posture.kv = -1.0
+
+
+def test_derived_gains_follow_an_array_edited_in_place(dynamics):
+    task = _Height()
+    task.kp = np.array([100.0])
+    state, ev = _evaluate(task, dynamics, np.zeros(6), np.zeros(6))
+    task.kp[0] = 5.0
+    np.testing.assert_allclose(task.evaluate(state, 0.0).command, 5.0 * ev.error)
+
+
+def test_plugin_mistakes_in_the_task_contract_are_named(dynamics):
+    class OldApi(_Height):
+        def coordinate_units(self):
+            return ("m",)
+
+    with pytest.raises(TaskError, match=r"defines coordinate_units.*return Coordinates\("):
+        OldApi()
+
+    class MethodTarget(_Height):
+        def has_target(self):
+            return False
+
+    with pytest.raises(TaskError, match="has_target must be a property"):
+        MethodTarget()
+
+    class BareCoordinates(_Height):
+        def coordinates(self, state, t):
+            return np.zeros(1)
+
+    with pytest.raises(TaskError, match=r"returned ndarray; it returns taskstack.tasks.Coordinates"):
+        _evaluate(BareCoordinates(), dynamics, np.zeros(6), np.zeros(6))
+
+    class WrongUnits(_Height):
+        def coordinates(self, state, t):
+            return Coordinates(np.zeros(1), None, ("m", "m"))
+
+    with pytest.raises(ShapeError, match="2 given for 1 coordinates"):
+        _evaluate(WrongUnits(), dynamics, np.zeros(6), np.zeros(6))
+
+
+def test_target_messages_name_the_task_the_user_made(dynamics):
+    pose = Pose("tool0")
+    with pytest.raises(TaskError, match=r"task 'pose:tool0 position' is not bound"):
+        pose.set_target_from_configuration(dynamics.compute(np.zeros(6), np.zeros(6)))
+    posture = JointPosture(joints=["base_yaw"])
+    with pytest.raises(TaskError, match=r"task 'posture:base_yaw' is not bound"):
+        posture.set_target_from_configuration(dynamics.compute(np.zeros(6), np.zeros(6)))
+    pose.bind(dynamics.model)
+    with pytest.raises(TargetError, match=r"task 'pose:tool0 position' has no target"):
+        pose.evaluate(dynamics.compute(np.zeros(6), np.zeros(6), pose.frames()), 0.0)
+
+
+def test_joint_lists_may_be_any_ordered_collection():
+    assert JointPosture(joints=np.array(["base_yaw", "wrist_pitch"])).joints == (
+        "base_yaw",
+        "wrist_pitch",
+    )
+    assert JointPosture(joints=(j for j in ["base_yaw"])).joints == ("base_yaw",)
+    with pytest.raises(TaskError, match="ordered sequence of joint names"):
+        JointPosture(joints={"base_yaw", "wrist_pitch"})

@@ -261,8 +261,7 @@ def paper_stack(
 def _joint_limits(context: ScenarioContext, experiment: str) -> JointLimits:
     spec = setup(experiment, context.robot.name)
     lower, upper = paper_limits(spec, context.model, context.robot.home_q)
-    # as lists of floats: JointLimits' Limits type names sequences, not arrays (same values)
-    return JointLimits(lower=lower.tolist(), upper=upper.tolist(), buffer=PAPER_BUFFER)
+    return JointLimits(lower=lower, upper=upper, buffer=PAPER_BUFFER)
 
 
 def joint_limit(context: ScenarioContext) -> Stack:
@@ -525,7 +524,8 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
             actual = 1000 * (log.x[f"position:{tool}"][:, i] - start[i])
             ax.plot(t, desired, "--", color="k", linewidth=0.9, label="desired")
             ax.plot(t, actual, color="C0", label="actual")
-            ax.set_ylabel(f"tool {panel} [mm]\nfrom {start[i]:.3f} m", fontsize=7)
+            origin = round(float(start[i]), 3) + 0.0  # + 0.0: no "-0.000"
+            ax.set_ylabel(f"tool {panel} [mm]\nfrom {origin:.3f} m", fontsize=7)
             ax.ticklabel_format(axis="y", useOffset=False)
             if panel == "x":
                 ax.legend(**outside)

@@ -36,6 +36,7 @@ Controller captures a target left unset when the task enters its stack (:meth:`T
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from typing import Any, NamedTuple
 
@@ -121,6 +122,12 @@ class TaskBase(ABC):
     def __init__(self, *, name: str | None = None) -> None:
         if name is not None and (not isinstance(name, str) or not name):
             raise TaskError(f"task name must be a non-empty string, got {name!r}")
+        if not isinstance(inspect.getattr_static(type(self), "has_target"), property):
+            raise TaskError(
+                f"task class {type(self).__name__}: has_target must be a property (put @property "
+                "above def has_target(self)); as a method it is always true and an unset target "
+                "is never captured"
+            )
         self._model: ModelInfo | None = None
         if name is None:
             try:
@@ -171,7 +178,9 @@ class TaskBase(ABC):
     def no_target(self) -> TargetError:
         """The error to raise when the task is evaluated without a target: it names the task
         and the ways to give one."""
-        return TargetError.missing(f"task {self.name!r} ({type(self).__name__})")
+        return TargetError.missing(
+            f"task {self.name!r} ({type(self).__name__})", set_target=hasattr(self, "set_target")
+        )
 
     def on_insert(self, state: DynamicsState, t: float) -> None:
         """Called by the Controller once per insertion, at the first tick the task is in its stack
@@ -255,6 +264,11 @@ class TaskBase(ABC):
         ):
             shape = (None,) if x is None else x.shape
             x_desired = as_array(f"{label} desired coordinates", np.ravel(x_desired), shape)
+        if units and (x is None or len(units) != len(x)):
+            raise ShapeError(
+                f"{label} coordinate units: {len(units)} given for "
+                f"{0 if x is None else len(x)} coordinates (one unit per entry, or none)"
+            )
         if not (type(activation) is float and 0.0 <= activation <= 1.0):
             activation = as_activation(f"{label} activation", activation)
         compensated = (
@@ -263,6 +277,13 @@ class TaskBase(ABC):
         return TaskEvaluation(
             jacobian, drift, command, compensated, activation, error, x, x_desired, tuple(units)
         )
+
+
+def _same(cached: np.ndarray, value: ArrayLike) -> bool:
+    """Whether a gain still equals its cached copy (cheap for scalars)."""
+    if isinstance(value, float | int):
+        return cached.ndim == 0 and float(cached) == value
+    return bool(np.array_equal(cached, value))
 
 
 class Task(TaskBase):
@@ -279,7 +300,7 @@ class Task(TaskBase):
     kp: ArrayLike = DEFAULT_KP
     kv: ArrayLike = DEFAULT_KV
 
-    _derived_gains: tuple[ArrayLike, ArrayLike, np.ndarray, np.ndarray] | None = None
+    _derived_gains: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __init__(self, *, name: str | None = None) -> None:
         cls = type(self)
@@ -289,6 +310,12 @@ class Task(TaskBase):
                 f"task class {cls.__name__} writes neither command(state, t) (the desired task "
                 "acceleration f*) nor error(state, t) (target − actual, from which the base "
                 "derives f* = kp e − kv J q̇): write one of them"
+            )
+        old = [m for m in ("desired_coordinates", "coordinate_units") if hasattr(cls, m)]
+        if old:
+            raise TaskError(
+                f"task class {cls.__name__} defines {' and '.join(old)}, which taskstack no longer "
+                "calls: return Coordinates(actual, desired, units) from coordinates(state, t)"
             )
         if not writes_command and cls.velocity_level:
             raise TaskError(
@@ -343,7 +370,16 @@ class Task(TaskBase):
         else:
             command = self.command(state, t)
         coordinates = self.coordinates(state, t)
-        x, x_desired, units = (None, None, ()) if coordinates is None else coordinates
+        units: tuple[str, ...] = ()
+        if coordinates is None:
+            x, x_desired = None, None
+        elif type(coordinates) is Coordinates:
+            x, x_desired, units = coordinates
+        else:
+            raise TaskError(
+                f"{label}.coordinates(state, t) returned {type(coordinates).__name__}; it returns "
+                "taskstack.tasks.Coordinates(actual, desired=None, units=()) or None"
+            )
         parts = (jacobian, self.drift(state), command, self.activation(state, t), error, x,
                  x_desired, units)  # fmt: skip
         return self._evaluation(label, state, parts)
@@ -361,12 +397,13 @@ class Task(TaskBase):
         return kp * error - kv * (jacobian @ state.dq)
 
     def _gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(kp, kv) as checked (dim,) arrays, converted again only when ``kp`` or ``kv`` is set."""
-        cache = self._derived_gains
-        if cache is None or cache[0] is not self.kp or cache[1] is not self.kv:
+        """(kp, kv) as checked (dim,) arrays, converted again only when ``kp`` or ``kv`` changed
+        (set anew, or an array of them edited in place)."""
+        kp, kv, cache = self.kp, self.kv, self._derived_gains
+        if cache is None or not (_same(cache[0], kp) and _same(cache[1], kv)):
             label = f"task {self.name!r}"
-            cache = (self.kp, self.kv, as_gain(f"{label} kp", self.kp, self.dim),
-                     as_gain(f"{label} kv", self.kv, self.dim))  # fmt: skip
+            cache = (np.array(kp, dtype=float), np.array(kv, dtype=float),
+                     as_gain(f"{label} kp", kp, self.dim), as_gain(f"{label} kv", kv, self.dim))  # fmt: skip
             self._derived_gains = cache
         return cache[2], cache[3]
 

@@ -114,10 +114,28 @@ class _TrackedFrameTask(_FrameTask):
         return self._tracked(state, t)[1].value
 
     def set_target(self, target: Target) -> None:
-        """New target: a value, a Reference, a callable ``t -> value``, or None (none: the task
-        holds where it is when it next enters a Controller's stack)."""
+        """New target: a value, a Reference, a callable ``t -> value``, or None (none: in a
+        Controller's stack the task holds where it is at the next tick)."""
         self.tracking.set_target(target)
         self._memo = None
+
+    @property
+    def kp(self) -> np.ndarray:
+        """Position gain (3,), 1/s² (set a scalar or (3,))."""
+        return self.tracking.kp
+
+    @kp.setter
+    def kp(self, value: ArrayLike) -> None:
+        self.tracking.kp = as_gain(f"task {self.name!r} kp", value, 3)
+
+    @property
+    def kv(self) -> np.ndarray:
+        """Velocity gain (3,), 1/s (set a scalar or (3,))."""
+        return self.tracking.kv
+
+    @kv.setter
+    def kv(self, value: ArrayLike) -> None:
+        self.tracking.kv = as_gain(f"task {self.name!r} kv", value, 3)
 
     @property
     def has_target(self) -> bool:
@@ -289,13 +307,37 @@ class Pose(_FrameTask):
         super().__init__(frame, name=name, singular=singular)
         kp6 = as_gain(f"task {self.name!r} kp", kp, 6)
         kv6 = as_gain(f"task {self.name!r} kv", kv, 6)
-        self.position = Position(frame, position, kp=kp6[:3], kv=kv6[:3], feedforward=feedforward)
+        self.position = Position(  # named after the pose, in its messages
+            frame, position, kp=kp6[:3], kv=kv6[:3], feedforward=feedforward,
+            name=f"{self.name} position",
+        )  # fmt: skip
         self.orientation = Orientation(
-            frame, rotation, kp=kp6[3:], kv=kv6[3:], feedforward=feedforward
-        )
+            frame, rotation, kp=kp6[3:], kv=kv6[3:], feedforward=feedforward,
+            name=f"{self.name} orientation",
+        )  # fmt: skip
 
     def default_name(self) -> str:
         return f"pose:{self.frame}"
+
+    @property
+    def kp(self) -> np.ndarray:
+        """Gain (6,) [position; orientation], 1/s² (set a scalar or (6,))."""
+        return np.concatenate([self.position.kp, self.orientation.kp])
+
+    @kp.setter
+    def kp(self, value: ArrayLike) -> None:
+        kp = as_gain(f"task {self.name!r} kp", value, 6)
+        self.position.kp, self.orientation.kp = kp[:3], kp[3:]
+
+    @property
+    def kv(self) -> np.ndarray:
+        """Velocity gain (6,) [position; orientation], 1/s (set a scalar or (6,))."""
+        return np.concatenate([self.position.kv, self.orientation.kv])
+
+    @kv.setter
+    def kv(self, value: ArrayLike) -> None:
+        kv = as_gain(f"task {self.name!r} kv", value, 6)
+        self.position.kv, self.orientation.kv = kv[:3], kv[3:]
 
     def on_bind(self, model: ModelInfo) -> None:
         super().on_bind(model)

@@ -16,7 +16,7 @@ from taskstack.errors import TaskError
 from taskstack.references import Target
 from taskstack.tasks.base import DEFAULT_KP, DEFAULT_KV, Coordinates, Task
 from taskstack.tasks.tracking import Tracking
-from taskstack.validation import as_joint_names
+from taskstack.validation import as_gain, as_joint_names
 
 
 class JointPosture(Task):
@@ -96,7 +96,32 @@ class JointPosture(Task):
 
     def set_target_from_configuration(self, state: DynamicsState) -> None:
         """Hold the joints' positions at ``state``."""
+        self.model  # noqa: B018 - TaskError "not bound" before the joints are resolved
         self._tracking().hold(state.q[self._indices])
+
+    @property
+    def kp(self) -> ArrayLike:
+        """Position gain, 1/s²: (m,) once the dimension is known, else as given."""
+        return self._kp if self.tracking is None else self.tracking.kp
+
+    @kp.setter
+    def kp(self, value: ArrayLike) -> None:
+        if self.tracking is None:
+            self._kp = value  # checked when bound
+        else:
+            self.tracking.kp = as_gain(f"task {self.name!r} kp", value, self.dim)
+
+    @property
+    def kv(self) -> ArrayLike:
+        """Velocity gain, 1/s: (m,) once the dimension is known, else as given."""
+        return self._kv if self.tracking is None else self.tracking.kv
+
+    @kv.setter
+    def kv(self, value: ArrayLike) -> None:
+        if self.tracking is None:
+            self._kv = value
+        else:
+            self.tracking.kv = as_gain(f"task {self.name!r} kv", value, self.dim)
 
     def jacobian(self, state: DynamicsState) -> np.ndarray:
         return self._selection

@@ -69,12 +69,13 @@ class Tracking:
     def set_target(self, target: Target) -> None:
         """A new target (see the class docstring; None: none); a constant is validated at once."""
         reference = as_reference(target)
-        self._constant: ReferenceSample | None = None  # a constant target, sampled once
+        constant = None  # a constant target, sampled once (checked before anything changes)
         if isinstance(reference, Constant):
             value = np.array(self._value(reference.value))  # a copy: the caller's stays writable
             value.setflags(write=False)
             reference = Constant(value)
-            self._constant = ReferenceSample(value, self._zero, self._zero)
+            constant = ReferenceSample(value, self._zero, self._zero)
+        self._constant: ReferenceSample | None = constant
         self._reference: Reference | None = reference
         self._cache: tuple[float, ReferenceSample] | None = None
 

@@ -26,7 +26,8 @@ from taskstack.tasks.base import TaskEvaluation
 
 #: Finite-difference step, rad (rad/s for a velocity-level task).
 FD_STEP = 1e-6
-#: Largest |J v − FD| and |drift − FD| taken, in the task's units per rad (per rad/s).
+#: Largest |J v − FD| and |drift − FD| taken, in the task's units per rad (per rad/s), relative
+#: to the size of J v or the drift where that is above 1.
 FD_TOLERANCE = 1e-7
 
 
@@ -293,7 +294,13 @@ def _frames(task: TaskBase, model: ModelInfo, where: str) -> tuple[int, ...]:
 
 def _insert(task: TaskBase, state: DynamicsState, where: str) -> None:
     """Enter the task at ``state`` as a Controller would; it must then have its target."""
-    task.on_insert(state, 0.0)
+    try:
+        task.on_insert(state, 0.0)
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where}: on_insert(state, t) (set_target_from_configuration for an unset target) "
+            f"raised {type(exc).__name__}: {exc}"
+        ) from exc
     _expect(
         task.has_target,
         where,
@@ -303,7 +310,12 @@ def _insert(task: TaskBase, state: DynamicsState, where: str) -> None:
 
 
 def _evaluate(task: TaskBase, state: DynamicsState, where: str) -> list[tuple[str, TaskEvaluation]]:
-    parts = task.evaluate_parts(state, 0.0)
+    try:
+        parts = task.evaluate_parts(state, 0.0)
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where}: evaluating it at a random state raised {type(exc).__name__}: {exc}"
+        ) from exc
     _expect(bool(parts), where, "evaluate_parts gave no block")
     return list(parts)
 
@@ -388,11 +400,12 @@ def _finite_differences(
                 raise ConformanceError(f"{where}: block {part!r} has no error {h:g} rad away")
             fd = -(e_plus - e_minus) / (2 * h)
             err = float(np.abs(ev.jacobian @ v - fd).max(initial=0.0))
+            allowed = tolerance * _scale(ev.jacobian @ v)
             _expect(
-                err <= tolerance,
+                err <= allowed,
                 where,
                 f"block {part!r}: J v differs from the finite difference of "
-                f"−error by {err:.3g} (tolerance {tolerance:g}); J = d(x)/dq with error = target − x",
+                f"−error by {err:.3g} (tolerance {allowed:.3g}); J = d(x)/dq with error = target − x",
             )
             worst_j = max(worst_j, err)
     ahead, behind = at(q + h * dq, dq), at(q - h * dq, dq)
@@ -401,14 +414,21 @@ def _finite_differences(
             raise ConformanceError(f"{where}: block {part!r} disappears {h:g} s along q̇")
         fd = (ahead[part].jacobian - behind[part].jacobian) / (2 * h) @ dq
         err = float(np.abs(ev.drift - fd).max(initial=0.0))
+        allowed = tolerance * _scale(ev.drift)
         _expect(
-            err <= tolerance,
+            err <= allowed,
             where,
             f"block {part!r}: drift differs from d/ds J(q + s q̇) q̇ "
-            f"by {err:.3g} (tolerance {tolerance:g}); drift = J̇ q̇",
+            f"by {err:.3g} (tolerance {allowed:.3g}); drift = J̇ q̇",
         )
         worst_d = max(worst_d, err)
     return worst_j, worst_d
+
+
+def _scale(expected: np.ndarray) -> float:
+    """What the finite-difference tolerance is relative to: 1, or the size of the value checked
+    when it is larger (a task in large units or with a large Jacobian differs more by round-off)."""
+    return max(1.0, float(np.abs(expected).max(initial=0.0)))
 
 
 def _activation_continuity(
