@@ -187,8 +187,9 @@ class Controller:
 
     def _scales_of(self, level: Level) -> dict[int, np.ndarray] | None:
         """The row scale of each task of an automatically filtered level (sampled once per task,
-        at set-up or, for a task inserted later, at its first tick); None if the level is not.
-        Recomputed only when the level's tasks change."""
+        at set-up or, for a task inserted later, at its first tick, in the null space of the
+        tasks then fully in the levels above); None if the level is not. Recomputed only when
+        the level's tasks change."""
         tasks = level.tasks
         cached = self._level_scales.get(id(level))
         if cached is not None and cached[0] is level and cached[1] == tasks:
@@ -196,10 +197,12 @@ class Controller:
         scales: dict[int, np.ndarray] | None = None
         if _automatic(level):
             scales = {}
+            above = self.stack.steady_tasks_above(level)
             for task in tasks:
                 key = id(task)
                 if key not in self._row_scales:
-                    self._row_scales[key] = (task, row_scale(self.dynamics, task).scale)
+                    scale = row_scale(self.dynamics, task, above=above).scale
+                    self._row_scales[key] = (task, scale)
                 scales[key] = self._row_scales[key][1]
         self._level_scales[id(level)] = (level, tasks, scales)
         return scales
@@ -252,6 +255,7 @@ class Controller:
         moving: list[str] = []
         moving_levels: list[int] = []  # the level index of each
         dropped = 0  # blocks at h = 0: left out here, counted in the engine's diagnostics
+        parts_of: dict[int, list[tuple[str, TaskEvaluation]]] = {}  # a moved task: evaluated once
         for k, (level, row) in enumerate(zip(self.stack.levels, active, strict=True)):
             blocks: list[Block] = []
             weights: list[np.ndarray] = []
@@ -259,10 +263,17 @@ class Controller:
             scales = self._scales_of(level)
             singular = AUTO_FILTER if scales is not None else level.singular
             for item in row:
+                suffix = item.suffix  # "@<old level>": the copy of a moved task leaving it
                 if item.ramp == 0.0:  # not yet in, or gone: not evaluated (a hold target waits)
-                    evaluated.append((item.task.name, level_name, 0.0, None, item.task.kind))
+                    evaluated.append(
+                        (item.task.name + suffix, level_name, 0.0, None, item.task.kind)
+                    )
                     continue
-                for name, evaluation in item.task.evaluate_parts(state, t):
+                task_parts = parts_of.get(id(item.task))
+                if task_parts is None:
+                    task_parts = parts_of[id(item.task)] = item.task.evaluate_parts(state, t)
+                for part, evaluation in task_parts:
+                    name = part + suffix
                     evaluated.append((name, level_name, item.ramp, evaluation, item.task.kind))
                     h = evaluation.activation * item.ramp
                     if h == 0.0:

@@ -47,7 +47,7 @@ class RunLog:
         q, dq: (T, n), rad and rad/s, the measured state the controller saw.
         tau: (T, n), N·m.
         joint_names: (n,) names of the columns of q, dq, tau.
-        levels: task name → name of its level.
+        levels: task name → name of its level (at the last tick it was recorded: a moved task's new one).
         activation: task name → (T,) activation h.
         error: task name → (T, m) error (target − actual).
         x, x_desired: task name → (T, k) coordinates and their desired values.
@@ -415,8 +415,8 @@ class LogRecorder:
             over[k, j] = 1.0
         for name, task in tasks.items():
             if name not in self._levels:
-                self._levels[name] = task.level
                 self._tasks.append(name)
+            self._levels[name] = task.level  # the latest: a moved task's new level
             if task.x_units and name not in self._units:
                 self._units[name] = task.x_units
             self._kinds.setdefault(name, getattr(task, "kind", "tracking"))

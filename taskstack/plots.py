@@ -5,8 +5,10 @@
   each constraint group (joint limits, collision pairs) in its own, only its blocks that were
   ever active;
 * ``tasks.png``: per tracking task and unit, its coordinates (x, y, z; rx, ry, rz; joint names)
-  solid and their desired values dashed; per constraint group, the value each active block
-  guards (a distance, a joint angle) with the buffer's edge dashed;
+  solid and their desired values dashed (a moved task's leaving copy, ``"<task>@<level>"``, has
+  the task's coordinates: drawn once; both activations are in ``joints.png``); per constraint
+  group, the value each active block guards (a distance, a joint angle) with the buffer's edge
+  dashed;
 * ``torques.png``: joint torques with their effort limits;
 * ``singular.png`` (levels with a SingularFilter): σ of each direction and its activation h(σ);
 * ``report.html`` (:func:`write_report`): the run's summary and every figure on one page.
@@ -199,7 +201,9 @@ def _activation_panel(
 def _tasks(plt: ModuleType, log: RunLog, path: Path, title: str) -> Path | None:
     tracking, groups = _groups(log)
     panels = []  # (task, unit, coordinate indices)
-    for name in (n for n in tracking if n in log.x):
+    # a moved task's copy leaving a level ("<task>@<level>") has the task's own coordinates
+    copies = {n for n in tracking if "@" in n and n.rsplit("@", 1)[0] in log.x}
+    for name in (n for n in tracking if n in log.x and n not in copies):
         units = log.x_units.get(name) or ("",) * log.x[name].shape[1]
         for unit in dict.fromkeys(units):
             panels.append((name, unit, [i for i, u in enumerate(units) if u == unit]))

@@ -10,6 +10,8 @@ simulator steps (zero-order hold).
 from __future__ import annotations
 
 import math
+import signal
+import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -43,7 +45,8 @@ def run(
         q0: initial configuration, rad (default: the robot's home configuration).
         dq0: initial joint velocity, rad/s (default: at rest).
         on_tick: called with every TorqueRecord (e.g. to change the stack at a given time).
-        progress: called with the fraction done, about every 5 %.
+        progress: called with the fraction done after the first tick (the loop runs), then
+            about every 5 %.
         friction: joint friction subtracted from τ before every simulator step (the log keeps the
             commanded τ); None: frictionless, as the controller's model.
         saturate: the actuators saturate: τ is clipped to the controller's torque limits before
@@ -88,8 +91,11 @@ def run(
     ceiling = controller.torque_limits.limit if saturate else None
     report_every = max(1, ticks // 20)
     k, tick_time = 0, state.time
+    interrupt = _Interrupt()
     try:
         for k in range(ticks):
+            if interrupt.pending:  # a Ctrl-C that a C callback swallowed (numba compiling)
+                raise KeyboardInterrupt
             tick_time = state.time
             q_seen, dq_seen = (
                 (state.q, state.dq) if feedback is None else feedback.seen(state.q, state.dq)
@@ -121,12 +127,40 @@ def run(
             for _ in range(substeps):
                 applied = commanded if friction is None else commanded - friction.torque(state.dq)
                 state = simulator.step(applied)
-            if progress is not None and ((k + 1) % report_every == 0 or k + 1 == ticks):
+            if progress is not None and (k == 0 or (k + 1) % report_every == 0 or k + 1 == ticks):
                 progress((k + 1) / ticks)
     except BaseException as exc:  # Ctrl-C, divergence, any error: keep what ran
         _keep_partial(exc, recorder.log(), k, tick_time)
         raise
+    finally:
+        interrupt.close()
     return recorder.log()
+
+
+class _Interrupt:
+    """SIGINT noted as well as raised, while a run loops: Python raises KeyboardInterrupt where
+    the signal lands, and where that is inside a C callback (llvmlite's object cache, while numba
+    compiles a kernel at a first tick) the exception is printed and dropped; the loop then sees
+    ``pending`` at its next tick and stops as Ctrl-C asked. Installed only in the main thread
+    over Python's default handler (and restored after)."""
+
+    def __init__(self) -> None:
+        self.pending = False
+        self._previous: object = None
+        if (
+            threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.pending = True
+        raise KeyboardInterrupt
+
+    def close(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)  # type: ignore[arg-type]
+            self._previous = None
 
 
 def _keep_partial(exc: BaseException, log: RunLog, tick: int, time: float) -> None:

@@ -8,9 +8,13 @@ thresholds come from the robot, not from the user:
    limits (±π where a joint has none), seeded, at set-up.
 2. Its rows are weighted by one factor, so that the median over the samples of the smallest
    eigenvalue of ``J A⁻¹ Jᵀ`` is 1: for a position, σ is then measured in units of the inverse of
-   the frame's typical heaviest effective mass. One factor for all rows keeps their relative
-   units, so an infeasible level (a pose on a 6-DOF arm below a joint lock) trades its rows off
-   exactly as it does unfiltered.
+   the frame's typical heaviest effective mass. In a level below others, the matrix is the one
+   the engine inverts there, projected into the null space of the single-block tasks fully in
+   the levels above at set-up (``above``): ``J A⁻¹ Jᵀ − J A⁻¹ J_aᵀ Λ_a J_a A⁻¹ Jᵀ``. An orientation
+   below a position is typically far harder to move than alone (the tool must turn about its
+   tip), and is measured against that, not faded where it is merely typical. One factor for all
+   rows keeps their relative units, so an infeasible level (a pose on a 6-DOF arm below a joint
+   lock) trades its rows off exactly as it does unfiltered.
 
 In these units the level's filter is :data:`AUTO_FILTER`: a direction starts fading when it is
 about three times harder to move than the task's typical hardest (σ < 0.3), and is gone at twenty
@@ -25,6 +29,7 @@ shipped robots.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -58,9 +63,15 @@ class RowScale(NamedTuple):
 
 
 def row_scale(
-    dynamics: DynamicsBackend, task: TaskBase, *, samples: int = SAMPLES, seed: int = 0
+    dynamics: DynamicsBackend,
+    task: TaskBase,
+    *,
+    above: Sequence[Task] = (),
+    samples: int = SAMPLES,
+    seed: int = 0,
 ) -> RowScale:
-    """The row scale of ``task`` (bound to ``dynamics.model``) for :data:`AUTO_FILTER`.
+    """The row scale of ``task`` (bound to ``dynamics.model``) for :data:`AUTO_FILTER`, in the
+    null space of the tasks ``above`` (of higher levels, bound to the same model).
 
     Raises TaskError for a task that is not a single block (a TaskGroup: its blocks change from tick
     to tick) and for one whose Jacobian is zero at every sample (a frame fixed to the base).
@@ -76,12 +87,19 @@ def row_scale(
     lower = np.where(np.isfinite(model.position_lower), model.position_lower, -np.pi)
     upper = np.where(np.isfinite(model.position_upper), model.position_upper, np.pi)
     rng = np.random.default_rng(seed)
-    frames = task.frames()
+    frames = tuple(sorted({f for t in (task, *above) for f in t.frames()}))
     grams = []
     for q in rng.uniform(lower, upper, size=(samples, model.nv)):
         state = dynamics.compute(q, np.zeros(model.nv), frames)
         J = np.asarray(task.jacobian(state), dtype=float)
-        grams.append(J @ state.solve_mass(J.T))
+        gram = J @ state.solve_mass(J.T)
+        if above:  # the level's matrix: projected into the null space of the levels above
+            Ja = np.vstack([np.asarray(t.jacobian(state), dtype=float) for t in above])
+            AJa = state.solve_mass(Ja.T)  # A⁻¹ J_aᵀ
+            Lam = np.linalg.pinv(Ja @ AJa, rcond=_STRUCTURAL_RTOL, hermitian=True)
+            coupling = J @ AJa  # J A⁻¹ J_aᵀ
+            gram = gram - coupling @ Lam @ coupling.T
+        grams.append(0.5 * (gram + gram.T))
     typical = _typical_smallest(np.array(grams), task.name)
     scale = np.full(len(grams[0]), 1.0 / np.sqrt(typical))
     scale.setflags(write=False)

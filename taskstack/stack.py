@@ -7,24 +7,33 @@
     stack.insert(Position("link3", target), into="main", over=0.5)       # ramps in over 0.5 s
     stack.remove("position:link3", over=0.5, at=4.0)                      # ramps out from t = 4 s
     stack.add_level(Level(name="guard"), above="main")
+    stack.move("posture", to="guard", over=0.5)        # a continuous change of priority
+    stack.swap("main", "guard", over=0.5)              # two levels exchange their priorities
 
 The first level is the highest priority. Levels are referred to by object or by name, never by
 position. Insertions and removals ramp the task's activation with the C¹ cosine step of spec §4, so
 the torque is continuous (IDVA); ``over=0`` switches at once. ``at=None`` starts the ramp at the
 next control tick; a removed task leaves the stack once its ramp reaches 0.
+
+A *move* changes a task's priority continuously: at once the task is in both levels, as two
+IDVA transitions, ramping out of its old level (h: 1 → 0) while it ramps into the new one
+(0 → 1); at the end it is exactly the task inserted at its new level. While it leaves, its old
+copy's blocks are named ``"<block>@<old level>"``. A *swap* moves every task of two levels so
+that the levels exchange places; the departing copies wait in temporary levels
+``"<level>@leaving"`` at the old places, removed when empty.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from taskstack.activation import Ramp, SingularFilter
 from taskstack.dynamics import DynamicsState, ModelInfo
 from taskstack.errors import NonFiniteError, StackError, UnknownNameError
-from taskstack.tasks.base import TaskBase
+from taskstack.tasks.base import Task, TaskBase
 
 #: Default insertion/removal ramp duration, s.
 DEFAULT_RAMP = 1.0
@@ -36,16 +45,25 @@ class _Entry:
     ramp: Ramp | None  # None: steadily on (h = 1)
     removing: bool = False
     inserted: bool = False  # on_insert called (at its first tick with a ramp above 0)
+    leaving: str | None = None  # a moved task's old copy: the level it leaves (names its blocks)
 
     def value(self, t: float) -> float:
         return 1.0 if self.ramp is None else self.ramp.value(t)
 
 
+def _arrival(over: float, start: float | None) -> Ramp:
+    """The ramp of a moved task into its new level."""
+    return Ramp(1.0, over, h_from=0.0, start=start)
+
+
 class ActiveTask(NamedTuple):
-    """A task of a level at one tick, with the activation its stack ramp gives it."""
+    """A task of a level at one tick, with the activation its stack ramp gives it; ``suffix``
+    is "" or, for the old copy of a task being moved, ``"@<old level>"``, appended to its block
+    names."""
 
     task: TaskBase
     ramp: float
+    suffix: str = ""
 
 
 class Level:
@@ -77,6 +95,7 @@ class Level:
             raise StackError(f"a level name must be a non-empty string, got {name!r}")
         self.name = name
         self._owner: Stack | None = None
+        self._leaving_from: str | None = None  # a swap's temporary level: the level it was
         self._entries: list[_Entry] = []
         for task in tasks:
             if not isinstance(task, TaskBase):
@@ -100,6 +119,7 @@ class Stack:
         self._model: ModelInfo | None = None
         self._frames: tuple[int, ...] | None = None  # cache, reset whenever the tasks change
         self._now: float | None = None  # time of the last tick seen by active()
+        self._pending: list[tuple[float | None, Callable[[], None], str]] = []  # moves, swaps
         for level in levels:
             self._append(level if isinstance(level, Level) else Level(level))
         if not self._levels:
@@ -113,8 +133,10 @@ class Stack:
 
     @property
     def tasks(self) -> tuple[TaskBase, ...]:
-        """Every task in the stack, by priority."""
-        return tuple(task for level in self._levels for task in level.tasks)
+        """Every task in the stack, by priority (a task being moved once, at its new level)."""
+        return tuple(
+            entry.task for level in self._levels for entry in level._entries if not entry.leaving
+        )
 
     def level(self, level: Level | str) -> Level:
         """The level given by object or name; UnknownNameError lists the levels."""
@@ -123,9 +145,11 @@ class Stack:
                 raise StackError(f"{level!r} is not in this stack")
             return level
         for candidate in self._levels:
-            if candidate.name == level:
+            if candidate.name == level and candidate._leaving_from is None:
                 return candidate
-        names = [lv.name for lv in self._levels if lv.name is not None]  # all: a stack names them
+        names = [  # every level of a stack is named; a swap's temporary ones are not addressable
+            lv.name for lv in self._levels if lv.name is not None and lv._leaving_from is None
+        ]
         raise UnknownNameError("level", str(level), names)
 
     def task(self, name: str) -> TaskBase:
@@ -135,6 +159,17 @@ class Stack:
     def level_of(self, task: TaskBase | str) -> Level:
         """The level holding ``task``."""
         return self._find(task)[0]
+
+    def steady_tasks_above(self, level: Level | str) -> tuple[Task, ...]:
+        """The single-block, non-additive tasks fully in (not ramping) in the levels above
+        ``level``: what its automatic singular filter is measured against."""
+        index = self._levels.index(self.level(level))
+        return tuple(
+            entry.task
+            for above in self._levels[:index]
+            for entry in above._entries
+            if entry.ramp is None and isinstance(entry.task, Task) and not entry.task.additive
+        )
 
     def frames(self) -> tuple[int, ...]:
         """Frame ids read by the bound tasks (sorted, unique)."""
@@ -197,6 +232,83 @@ class Stack:
         entry.ramp = Ramp(0.0, over, h_from=1.0, start=self._check_start(at), previous=entry.ramp)
         entry.removing = True
 
+    def move(
+        self,
+        task: TaskBase | str,
+        to: Level | str,
+        *,
+        over: float = DEFAULT_RAMP,
+        at: float | None = None,
+    ) -> None:
+        """Move ``task`` (object or name) to level ``to``, continuously: from ``at`` (None: the
+        next tick) its activation ramps 0 → 1 in ``to`` over ``over`` s while its copy in the
+        old level, named ``"<block>@<old level>"``, ramps out from where it is; at the end the
+        task is exactly as if inserted into ``to``. ``over=0`` moves it at once. Until ``at``
+        nothing changes; a move scheduled for later is checked again when it starts (the task
+        must still be in the stack, not being removed, and not in ``to``)."""
+        name = self._find(task)[1].task.name
+        new = self.level(to)
+        start = self._check_start(at)
+        Ramp(1.0, over)  # checks the duration now
+
+        def begin() -> None:
+            level, entry = self._find(name)
+            if new is level:
+                raise StackError(f"task {name!r} is already in level {level.name!r}")
+            if entry.removing:
+                raise StackError(f"task {name!r} is being removed; it cannot be moved")
+            if new not in self._levels:
+                raise StackError(f"level {new.name!r} is no longer in the stack")
+            self._leave(entry, str(level.name), over, start)
+            new._entries.append(_Entry(entry.task, _arrival(over, start), inserted=entry.inserted))
+            self._frames = None
+
+        self._schedule(start, begin, f"move of task {name!r} to level {new.name!r}")
+
+    def swap(
+        self, a: Level | str, b: Level | str, *, over: float = DEFAULT_RAMP, at: float | None = None
+    ) -> None:
+        """Exchange the priorities of levels ``a`` and ``b``, continuously: from ``at`` (None: the
+        next tick) each of their tasks moves (see :meth:`move`) to the other level's place, over
+        ``over`` s. The Level objects and names go with their tasks; the old copies ramp out in
+        temporary levels ``"<level>@leaving"`` left at the old places (just above the arriving
+        level), which go once empty."""
+        first, second = self.level(a), self.level(b)
+        if first is second:
+            raise StackError(f"swap needs two different levels, got {first.name!r} twice")
+        start = self._check_start(at)
+        Ramp(1.0, over)
+
+        def begin() -> None:
+            for level in (first, second):
+                if level not in self._levels:
+                    raise StackError(f"level {level.name!r} is no longer in the stack")
+                if any(e.removing for e in level._entries):
+                    raise StackError(
+                        f"level {level.name!r} has tasks being removed or moved; swap it once "
+                        "they have left"
+                    )
+            i, j = self._levels.index(first), self._levels.index(second)
+            ghosts = []
+            for level in (first, second):
+                ghost = Level(name=f"{level.name}@leaving", singular=level.singular)
+                ghost._leaving_from, ghost._owner = str(level.name), self
+                for entry in level._entries:
+                    self._leave(entry, str(level.name), over, start)
+                    ghost._entries.append(entry)
+                level._entries = [
+                    _Entry(e.task, _arrival(over, start), inserted=e.inserted)
+                    for e in ghost._entries
+                ]
+                ghosts.append(ghost)
+            # first's tasks arrive at second's place and vice versa, below the departing copies
+            self._levels[i], self._levels[j] = second, first
+            self._levels.insert(max(i, j), ghosts[1] if i < j else ghosts[0])
+            self._levels.insert(min(i, j), ghosts[0] if i < j else ghosts[1])
+            self._frames = None
+
+        self._schedule(start, begin, f"swap of levels {first.name!r} and {second.name!r}")
+
     def bind(self, model: ModelInfo) -> None:
         """Bind every task to ``model`` (and every task inserted later). Called by the Controller."""
         for task in self.tasks:
@@ -210,6 +322,14 @@ class Stack:
         if not math.isfinite(t):
             raise NonFiniteError(f"time must be finite, got {t}")
         self._now = t
+        due = [p for p in self._pending if p[0] is None or p[0] <= t]
+        if due:  # moves and swaps whose time has come start now, in the order they were asked
+            self._pending = [p for p in self._pending if p not in due]
+            for _, begin, what in due:
+                try:
+                    begin()
+                except StackError as exc:
+                    raise StackError(f"the {what} could not start at t = {t} s: {exc}") from None
         for level in self._levels:
             for entry in list(level._entries):
                 if entry.ramp is None:
@@ -221,6 +341,10 @@ class Stack:
                         self._frames = None
                     else:
                         entry.ramp = None  # fully in
+        if any(lv._leaving_from is not None and not lv._entries for lv in self._levels):
+            self._levels = [  # a swap's temporary levels go once their tasks have left
+                lv for lv in self._levels if lv._leaving_from is None or lv._entries
+            ]
 
     def enter(self, state: DynamicsState, t: float) -> None:
         """Call :meth:`~taskstack.tasks.TaskBase.on_insert` of every task at its first tick in the
@@ -242,11 +366,25 @@ class Stack:
         if not math.isfinite(t):
             raise NonFiniteError(f"time must be finite, got {t}")
         return [
-            [ActiveTask(entry.task, entry.value(t)) for entry in level._entries]
+            [
+                ActiveTask(entry.task, entry.value(t), f"@{entry.leaving}" if entry.leaving else "")
+                for entry in level._entries
+            ]
             for level in self._levels
         ]
 
     # -- internals ------------------------------------------------------------------------------
+    @staticmethod
+    def _leave(entry: _Entry, level: str, over: float, start: float | None) -> None:
+        """Make ``entry`` the departing copy of a move out of ``level``: it ramps out from its
+        current activation."""
+        entry.ramp = Ramp(0.0, over, h_from=1.0, start=start, previous=entry.ramp)
+        entry.removing, entry.leaving = True, level
+
+    def _schedule(self, start: float | None, begin: Callable[[], None], what: str) -> None:
+        """Run ``begin`` at the first tick at or after ``start`` (None: the next tick)."""
+        self._pending.append((start, begin, what))
+
     def _check_start(self, at: float | None) -> float | None:
         if at is None:
             return None
@@ -300,7 +438,7 @@ class Stack:
     def _find(self, task: TaskBase | str) -> tuple[Level, _Entry]:
         for level in self._levels:
             for entry in level._entries:
-                if entry.task is task or entry.task.name == task:
+                if not entry.leaving and (entry.task is task or entry.task.name == task):
                     return level, entry
         raise UnknownNameError(
             "task", getattr(task, "name", str(task)), [t.name for t in self.tasks]

@@ -80,6 +80,7 @@ def test_ctrl_c_exits_130_and_keeps_the_partial_log(tmp_path):
     import signal
     import subprocess
     import sys
+    import threading
     import time
 
     from taskstack.log import RunLog
@@ -88,16 +89,21 @@ def test_ctrl_c_exits_130_and_keeps_the_partial_log(tmp_path):
                "--duration", "1e9", "--out", str(tmp_path)]  # fmt: skip
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     folder = tmp_path / "ramped_lock-arm6-integrator"
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(process.stderr.readline, "")))
+    reader.start()  # the progress line says the loop runs (set-up may compile numba kernels)
     try:
-        deadline = time.monotonic() + 60.0
-        while not folder.is_dir():  # made just before the loop starts
-            assert process.poll() is None and time.monotonic() < deadline
+        deadline = time.monotonic() + 120.0
+        while not any("%" in line for line in lines):
+            assert process.poll() is None and time.monotonic() < deadline, "".join(lines)
             time.sleep(0.05)
-        time.sleep(1.0)  # some ticks
+        time.sleep(0.5)  # some ticks
         process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=60)
+        process.wait(timeout=60)
     finally:
         process.kill()
+        reader.join(timeout=10)
+    err = "".join(lines)
     assert process.returncode == 130, err
     assert "taskstack: interrupted at t = " in err and "(tick " in err and "log.npz" in err
     log = RunLog.load(folder / "log.npz")

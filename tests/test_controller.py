@@ -14,7 +14,7 @@ from taskstack.references import MinimumJerk
 from taskstack.robots import load
 from taskstack.runner import run
 from taskstack.scenarios import ScenarioContext
-from taskstack.tasks import JointPosture, Pose
+from taskstack.tasks import JointPosture, Pose, Position
 
 DT = 0.002
 
@@ -287,7 +287,7 @@ def test_demotion_changes_the_torque_continuously_in_time():
     7 leaves): the plan demotes the exact blocks one at a time over demotion_time; the torque
     moves continuously from the first roles' value to the last ones'."""
     from taskstack.engine import DEFAULT_DEMOTION_TIME
-    from taskstack.tasks import JointLimits, Orientation, Position
+    from taskstack.tasks import JointLimits, Orientation
 
     robot = load("panda")
     q = np.array(robot.home_q)
@@ -381,3 +381,129 @@ def test_joints_beyond_their_velocity_limit_are_named_and_warned_once_per_run(ar
     controller.reset()
     with pytest.warns(VelocityLimitWarning):
         controller.compute(q, fast, 0.0)
+
+
+def _move_scenario(
+    arm6, start, over: float = 0.3, *, lock_at: str = "low", order=("top", "main", "low")
+) -> Controller:
+    """Level "main" drives base_yaw and shoulder_pitch along a path (0.4 and 0.2 rad in 1.5 s); a
+    lock of base_yaw (at home) and wrist_pitch (0.3 rad off) sits in level ``lock_at``: "low",
+    below main (it then holds only the wrist: the base is main's), or "top", above it (it holds
+    the base against main's path). Joint-space tasks: the hierarchy is exact, nothing singular."""
+    home = arm6.home_q
+    path = MinimumJerk(home[:2], home[:2] + np.array([0.4, 0.2]), duration=1.5, start_time=0.2)
+    main = JointPosture(path, joints=["base_yaw", "shoulder_pitch"], name="main")
+    lock = JointPosture(home[[0, 4]] + [0.0, 0.3], joints=["base_yaw", "wrist_pitch"], name="lock")
+    levels = {name: Level([lock] if name == lock_at else [], name=name) for name in ("top", "low")}
+    levels["main"] = Level([main], name="main")
+    posture = Level([JointPosture(home)], name="posture")
+    return Controller(arm6, Stack([levels[name] for name in order] + [posture]))
+
+
+def _step_at(log, t: float) -> float:
+    """The largest torque step between ticks within one tick of ``t``, N·m."""
+    near = np.abs(log.time[1:] - t) <= 1.5 * DT
+    return float(log.torque_steps()[near].max())
+
+
+def _vertex_torques(controller, q, dq, t) -> dict[tuple[bool, bool], np.ndarray]:
+    """τ* of the plain hierarchy with the lock at the top, below the pose, in both or neither
+    (keys (top, low)), from the tasks' own evaluations at (q, q̇, t)."""
+    from taskstack import engine_reference
+    from taskstack.engine import Block
+
+    stack = controller.stack
+    state = controller.dynamics.compute(q, dq, stack.frames())
+    ev = {task.name: task.evaluate(state, t) for task in stack.tasks}
+
+    def block(name, label=None):
+        return Block(ev[name].jacobian, ev[name].compensated_command, 1.0, label or name)
+
+    out = {}
+    for top in (False, True):
+        for low in (False, True):
+            levels = [
+                [block("lock")] if top else [],
+                [block("main")],
+                [block("lock", "lock@low")] if low else [],
+                [block("posture")],
+            ]
+            out[top, low] = engine_reference.solve(state.mass, levels).tau
+    return out
+
+
+def test_moving_a_task_is_two_idva_transitions_exact_and_continuous(arm6, start):
+    """stack.move: at every tick the torque is the bilinear blend of the four plain hierarchies
+    (the lock above the pose, below it, both, neither) by the two copies' activations (the IDVA
+    closed form); the torque steps stay within what the ramps' rates allow, far below the jump
+    of an abrupt move; after the move the torque is exactly that of the lock inserted on top."""
+    over = 0.3
+    controller = _move_scenario(arm6, start, over)
+    controller.stack.move("lock", to="top", over=over, at=0.6)
+    log = run(controller, _integrator(arm6), 1.4)
+    check = _move_scenario(arm6, start, over)  # the same move, replayed state by state
+    check.stack.move("lock", to="top", over=over, at=0.6)
+    on_top = _move_scenario(arm6, start, lock_at="top")  # where the move ends
+    worst_blend = worst_end = 0.0
+    spans, vertex_log = [], []
+    for q, dq, t in zip(log.q, log.dq, log.time, strict=True):
+        record = check.compute(q, dq, t)
+        if t > 0.6 + over + 2 * DT:
+            worst_end = max(worst_end, np.abs(record.tau - on_top.compute(q, dq, t).tau).max())
+        vertices = _vertex_torques(check, q, dq, t)
+        vertex_log.append(vertices)
+        lock = record.tasks["lock"]  # the task in its current level; "lock@low": its old copy
+        b = lock.activation if lock.level == "top" else 0.0
+        old = record.tasks.get("lock@low")  # gone once the move is over
+        a = lock.activation if lock.level == "low" else 0.0 if old is None else old.activation
+        blend = sum(
+            (b if top else 1 - b) * (a if low else 1 - a) * tau
+            for (top, low), tau in vertices.items()
+        )
+        worst_blend = max(worst_blend, float(np.abs(record.tau - blend).max()))
+        spans.append(max(np.abs(u - v).max() for u in vertices.values() for v in vertices.values()))
+    assert worst_blend < 1e-8
+    h = np.nan_to_num(log.activation["lock"])
+    leaving = np.nan_to_num(log.activation["lock@low"])
+    during = (log.time > 0.6) & (log.time < 0.6 + over)
+    np.testing.assert_allclose((h + leaving)[during], 1.0, atol=1e-12)  # 1 − h out, h in
+    assert np.isnan(log.activation["lock@low"][log.time > 0.6 + over + DT]).all()  # gone
+    steps = log.torque_steps()
+    moving = during[1:] | during[:-1]
+    span = np.array(spans)
+    allowed = math.pi / (2 * over) * DT * 2 * np.maximum(span[1:], span[:-1]) + steps[~moving].max()
+    assert np.all(steps[moving] <= allowed[moving])
+    low = [np.abs(v[False, True] - v[False, False]).max() for v in vertex_log]
+    assert span.max() > 50.0 and max(low) > 1.0  # the lock's place matters, and so does the copy
+    # left below (it acts in the position's null space)
+    abrupt = _move_scenario(arm6, start)
+    abrupt.stack.move("lock", to="top", over=0.0, at=0.6)
+    jump = _step_at(run(abrupt, _integrator(arm6), 0.7), 0.6)
+    assert jump > 5.0 and jump > 10 * steps[moving].max()
+    assert worst_end < 1e-9  # the end state: exactly the lock inserted on top
+    assert [lv.name for lv in check.stack.levels] == ["top", "main", "low", "posture"]
+    assert check.stack.level_of("lock").name == "top" and log.levels["lock"] == "top"
+
+
+def test_swapping_two_levels_is_continuous_and_ends_exactly_swapped(arm6, start):
+    over = 0.3
+    controller = _move_scenario(arm6, start, over, lock_at="top")
+    controller.stack.swap("top", "main", over=over, at=0.6)
+    log = run(controller, _integrator(arm6), 1.4)
+    names = [lv.name for lv in controller.stack.levels]
+    assert names == ["main", "top", "low", "posture"]  # the temporary levels are gone
+    assert {"lock@top", "main@main"} <= set(log.task_names)
+    abrupt = _move_scenario(arm6, start, lock_at="top")
+    abrupt.stack.swap("top", "main", over=0.0, at=0.6)
+    jump = _step_at(run(abrupt, _integrator(arm6), 0.7), 0.6)
+    during = (log.time[1:] > 0.6 - DT) & (log.time[1:] < 0.6 + over + 2 * DT)
+    assert jump > 5.0 and jump > 10 * log.torque_steps()[during].max()
+    swapped = _move_scenario(arm6, start, lock_at="top", order=("main", "top", "low"))
+    replay = _move_scenario(arm6, start, over, lock_at="top")
+    replay.stack.swap("top", "main", over=over, at=0.6)
+    worst = 0.0
+    for q, dq, t in zip(log.q, log.dq, log.time, strict=True):
+        tau = replay.compute(q, dq, t).tau
+        if t > 0.6 + over + 2 * DT:
+            worst = max(worst, np.abs(tau - swapped.compute(q, dq, t).tau).max())
+    assert worst < 1e-9

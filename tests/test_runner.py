@@ -60,7 +60,8 @@ def test_progress_is_reported(arm6):
         0.2,
         progress=fractions.append,
     )
-    assert fractions[-1] == 1.0 and len(fractions) == 20 and fractions == sorted(fractions)
+    assert fractions[0] == 0.01  # after the first tick: the loop runs
+    assert fractions[-1] == 1.0 and len(fractions) == 21 and fractions == sorted(fractions)
 
 
 def test_friction_is_an_explicit_torque_term(arm6, dynamics):
@@ -196,10 +197,37 @@ def test_stopped_tick_and_time_name_the_same_tick(arm6):
     controller = Controller(arm6, Stack([[JointPosture()]]))
 
     def progress(fraction):
-        raise KeyboardInterrupt
+        if fraction > 0.002:  # not the report of the first tick
+            raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt) as info:
-        run(controller, _integrator(arm6), 1.0, progress=progress)  # first report after tick 24
+        run(controller, _integrator(arm6), 1.0, progress=progress)  # then reports after tick 24
     log = partial_log(info.value)
     assert info.value.stopped_tick == len(log.time) - 1 == 24
     assert info.value.stopped_time == pytest.approx(log.time[-1]) == pytest.approx(0.048)
+
+
+def test_a_ctrl_c_swallowed_inside_a_tick_still_stops_the_run(arm6):
+    """Where SIGINT lands in a C callback (llvmlite's, while numba compiles at a first tick) the
+    KeyboardInterrupt is printed and dropped; the loop notes the signal and stops at the next
+    tick. Python's own handler is back after the run."""
+    import os
+    import signal
+
+    controller = Controller(arm6, Stack([[JointPosture()]]))
+    ticks = []
+
+    def swallowing(record):
+        ticks.append(record.time)
+        if len(ticks) == 5:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):  # the handler runs between bytecodes
+                    pass
+            except KeyboardInterrupt:
+                pass  # what a C callback boundary does to it
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(controller, _integrator(arm6), 1.0, on_tick=swallowing)
+    assert info.value.stopped_tick == 5 and len(ticks) == 5
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -108,3 +108,29 @@ def test_every_scenario_runs_on_every_simulator():
         ]
         for other in results[1:]:
             assert np.abs(other.log.q - results[0].log.q).max() < 1e-9
+
+
+def test_priority_move_promotes_the_elbow_above_the_orientation_and_back():
+    """stack.move in closed loop (arm6): while the elbow posture is up in the position's level the
+    orientation gives way and the elbow turns to its target; moved back down, the orientation
+    returns; the two copies' activations add to 1 through each move; the torque is continuous."""
+    from taskstack.scenarios.builtin import DEMOTE_AT, ELBOW_OFFSET, MOVE_OVER, PROMOTE_AT
+
+    log = run_scenario("priority_move", simulator="integrator").log
+    t = log.time
+    h = {name: np.nan_to_num(log.activation[name]) for name in log.task_names}
+    # "elbow": the task in its current level; "elbow@<level>": its copy leaving that level
+    assert sorted(n for n in h if n.startswith("elbow")) == ["elbow", "elbow@elbow", "elbow@position"]
+    up = (t > PROMOTE_AT) & (t < PROMOTE_AT + MOVE_OVER)
+    np.testing.assert_allclose((h["elbow"] + h["elbow@elbow"])[up], 1.0, atol=1e-12)
+    back = (t > DEMOTE_AT) & (t < DEMOTE_AT + MOVE_OVER)
+    np.testing.assert_allclose((h["elbow"] + h["elbow@position"])[back], 1.0, atol=1e-12)
+    assert np.all(h["elbow"][t < PROMOTE_AT] == 1.0) and np.all(h["elbow"][t > DEMOTE_AT + 0.6] == 1.0)
+    orientation = np.linalg.norm(log.error["orientation:tool0"], axis=1)
+    promoted = (t > PROMOTE_AT + MOVE_OVER) & (t < DEMOTE_AT)
+    assert orientation[t < PROMOTE_AT].max() < 1e-3  # held while the elbow is below it
+    assert orientation[promoted].max() > 0.2  # gives way while the elbow is above it
+    assert orientation[-1] < 1e-5  # and returns
+    elbow_error = np.abs(log.error["elbow"][promoted, 0])
+    assert elbow_error[-1] < 0.1 * ELBOW_OFFSET  # turned (nearly) to its target
+    assert log.max_torque_step() < 0.5

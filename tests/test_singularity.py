@@ -189,6 +189,33 @@ def test_the_filter_is_silent_in_normal_operation(robot_name):
         np.testing.assert_allclose(record.tau, off.compute(q, dq, 0.0).tau, atol=1e-8)
 
 
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_a_filtered_level_below_another_is_measured_in_its_null_space(robot_name):
+    """Orientation below position (the paper's 6.2 layout): the orientation level's matrix is the
+    projected one, typically far smaller than the orientation's own; measured against that, the
+    filter is silent near home and the torque is the unfiltered one (it used to fade two of the
+    three directions of arm6's tool at home and let the arm drift)."""
+    robot = load(robot_name)
+    rng = np.random.default_rng(3)
+    probe = Controller(robot, Stack([[JointPosture()]]))
+    tool = probe.frame(robot.tool_frame, robot.home_q)
+
+    def split(singular: bool) -> Controller:
+        return Controller(robot, Stack([
+            Level([Position(robot.tool_frame, tool.position_in_world, singular=singular)]),
+            Level([Orientation(robot.tool_frame, tool.rotation_in_world, singular=singular)]),
+            Level([JointPosture(robot.home_q)]),
+        ]))  # fmt: skip
+
+    on, off = split(True), split(False)
+    for _ in range(5):
+        q = np.array(robot.home_q) + rng.normal(scale=0.1, size=len(robot.home_q))
+        dq = rng.normal(size=len(q))
+        record = on.compute(q, dq, 0.0)
+        assert all(h == 1.0 for _, h in record.engine.levels[1].directions)
+        np.testing.assert_allclose(record.tau, off.compute(q, dq, 0.0).tau, atol=1e-8)
+
+
 # -- bounded torque ----------------------------------------------------------------------------
 
 

@@ -97,3 +97,59 @@ def test_a_level_belongs_to_one_stack():
         Stack([level])
     with pytest.raises(StackError, match="non-empty string"):
         Level(name=3)
+
+
+def test_move_ramps_out_of_one_level_into_another_and_leaves(dynamics):
+    lock = JointPosture(joints=["base_yaw"], name="lock")
+    stack = Stack([Level(name="top"), Level([Pose("tool0")], name="main"),
+                   Level([lock], name="low")])  # fmt: skip
+    stack.bind(dynamics.model)
+    stack.move(lock, to="top", over=0.5, at=1.0)
+    stack.advance(0.9)
+    before = {i.task.name + i.suffix: i.ramp for row in stack.active(0.9) for i in row}
+    assert before == {"lock": 1.0, "pose:tool0": 1.0}  # scheduled: nothing changes before 1 s
+    assert stack.level_of("lock").name == "low"
+    stack.advance(1.25)
+    assert stack.level_of("lock").name == "top" and stack.tasks.count(lock) == 1
+    rows = stack.active(1.25)
+    assert [(i.task.name, i.suffix, round(i.ramp, 6)) for row in rows for i in row] == [
+        ("lock", "", 0.5), ("pose:tool0", "", 1.0), ("lock", "@low", 0.5)
+    ]  # fmt: skip
+    stack.advance(1.6)
+    assert [[(i.task.name, i.ramp) for i in row] for row in stack.active(1.6)] == [
+        [("lock", 1.0)], [("pose:tool0", 1.0)], []
+    ]
+    stack.move("lock", to="top")  # checked when it starts, at the next tick
+    with pytest.raises(StackError, match=r"the move of task 'lock' to level 'top' could not "
+                       r"start at t = 1.7 s: task 'lock' is already in level 'top'"):  # fmt: skip
+        stack.advance(1.7)
+    stack.remove("lock", over=0.5)
+    stack.move("lock", to="low")
+    with pytest.raises(StackError, match="is being removed; it cannot be moved"):
+        stack.advance(1.8)
+    with pytest.raises(UnknownNameError, match="'top', 'main', 'low'"):
+        stack.move("pose:tool0", to="guard")
+
+
+def test_swap_exchanges_two_levels_through_temporary_ones(dynamics):
+    lock, pose = JointPosture(joints=["base_yaw"], name="lock"), Pose("tool0")
+    top, main = Level([lock], name="top"), Level([pose], name="main")
+    stack = Stack([top, main, Level([JointPosture()], name="posture")])
+    stack.bind(dynamics.model)
+    stack.swap("top", "main", over=0.5, at=1.0)
+    stack.advance(0.5)
+    assert [lv.name for lv in stack.levels] == ["top", "main", "posture"]  # not yet
+    stack.advance(1.0)
+    names = [lv.name for lv in stack.levels]
+    assert names == ["top@leaving", "main", "main@leaving", "top", "posture"]  # old copies above
+    with pytest.raises(UnknownNameError):
+        stack.level("top@leaving")  # internal: not addressable
+    stack.advance(1.25)
+    active = {i.task.name + i.suffix: i.ramp for row in stack.active(1.25) for i in row}
+    assert active == pytest.approx({"lock@top": 0.5, "pose:tool0": 0.5, "lock": 0.5,
+                                    "pose:tool0@main": 0.5, "posture": 1.0})  # fmt: skip
+    stack.advance(1.6)
+    assert stack.levels == (main, top, stack.level("posture"))  # the Level objects moved
+    assert stack.level_of("pose:tool0") is main and stack.level_of("lock") is top
+    with pytest.raises(StackError, match="two different levels"):
+        stack.swap("top", "top")
