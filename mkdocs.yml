@@ -48,6 +48,7 @@ nav:
       - Joint limits, singularities, torque limits: safety.md
       - Collisions: collision.md
       - The command line: cli.md
+      - Sweeps: sweeps.md
   - The math (spec): idva-spec.md
   - The paper's experiments: paper.md
   - Performance: performance.md

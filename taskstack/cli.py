@@ -86,6 +86,7 @@ def _run(args: argparse.Namespace) -> int:
         torque_limits="enforce" if args.enforce_torque_limits else "report",
         saturate=args.saturate,
         faults=faults,
+        params=_run_params(args.param),
     )
     files = list(result.files)
     if args.figures == "paper" and out is not None:
@@ -158,6 +159,49 @@ def _faults(args: argparse.Namespace) -> Faults | None:
     return faults if faults != Faults(seed=args.seed) else None
 
 
+def _run_params(texts: Sequence[str]) -> dict[str, float]:
+    """``--param NAME=VALUE`` of a run: one number each."""
+    params = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            raise TaskError(f"--param takes NAME=VALUE (one number), got {text!r}")
+    return params
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from taskstack.sweep import parse_axes, sweep
+
+    axes = parse_axes(args.param)
+    name = args.name or "-".join(
+        [args.scenario, args.robot if args.robot and "/" not in args.robot else "", args.sim,
+         "sweep"]
+    ).replace("--", "-")  # fmt: skip
+    folder = args.out / _checked_name(name)
+
+    def progress(done: int, total: int) -> None:
+        if not args.quiet:
+            print(f"\r  {args.scenario}: {done}/{total} points", end="", file=sys.stderr)
+
+    result = sweep(
+        args.scenario, axes, seeds=args.seeds, samples=args.samples, simulator=args.sim,
+        robot=args.robot, out=folder, executor="ray" if args.ray is not None else "local",
+        ray_address=args.ray or None, jobs=args.jobs, metric=args.metric, progress=progress,
+    )  # fmt: skip
+    if not args.quiet and result.ran:
+        print(file=sys.stderr)
+    statuses = [row["status"] for row in result.rows]
+    counts = ", ".join(f"{statuses.count(s)} {s}" for s in dict.fromkeys(statuses))
+    print(f"sweep of {args.scenario}: {len(result.rows)} points ({counts}); ran {result.ran} now")
+    for path in (result.csv, *result.figures):
+        print(f"  wrote {path}")
+    return 0
+
+
 def _check(args: argparse.Namespace) -> int:
     from taskstack.check import check_robot
     from taskstack.robots import load
@@ -204,6 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     run.add_argument("scenario", help="scenario name (see taskstack list)")
+    run.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE",
+        help="a scenario parameter (see docs/sweeps.md; repeatable)",
+    )  # fmt: skip
     robot_options = run.add_argument_group("robot")
     control = run.add_argument_group("controller")
     simulation = run.add_argument_group("simulation")
@@ -276,6 +324,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     faults.add_argument("--drop", type=float, default=0.0, help="probability of a dropped tick")
     faults.add_argument("--seed", type=int, default=0, help="seed of the faults' draws")
     run.set_defaults(handler=_run)
+    sweeping = commands.add_parser(
+        "sweep",
+        help="run a scenario over a grid or random draws of its parameters and seeds",
+        description="Run a scenario at every point of a sweep (the product of the --param\n"
+        "values, times --seeds, times --samples random draws) on a local process pool or on\n"
+        "Ray; write one row per point to results.csv, and the summary figures. Run again in\n"
+        "the same folder, it skips the points already done.",
+        epilog=SWEEP_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sweeping.add_argument("scenario", help="scenario name (see taskstack list)")
+    sweeping.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUES",
+        help="a swept parameter: a,b,c | start:stop:count | uniform(low,high) (repeatable)",
+    )  # fmt: skip
+    sweeping.add_argument("--seeds", type=int, default=1, help="seeds per point (default 1)")
+    sweeping.add_argument(
+        "--samples", type=int, default=1, help="random draws per point (uniform axes; default 1)"
+    )
+    sweeping.add_argument("--sim", default="mujoco", help="simulator name (default mujoco)")
+    sweeping.add_argument("--robot", default=None, help="robot name or URDF path")
+    sweeping.add_argument("--out", type=Path, default=Path("sweeps"), help="(default sweeps/)")
+    sweeping.add_argument("--name", default=None, help="the sweep's folder name under --out")
+    sweeping.add_argument("--jobs", type=int, default=None, help="local workers (default: CPUs)")
+    sweeping.add_argument(
+        "--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+        help="run on Ray: a cluster's ADDRESS, or a local Ray without one",
+    )  # fmt: skip
+    sweeping.add_argument(
+        "--metric", default="max_torque_step", help="the column the figures show"
+    )
+    sweeping.add_argument("--quiet", action="store_true", help="no progress line")
+    sweeping.set_defaults(handler=_sweep)
     check = commands.add_parser(
         "check", help="does every simulator simulate the controller's model of a robot?"
     )
@@ -305,8 +386,16 @@ EXAMPLES = """examples:
   taskstack run ramped_lock --out out              a scenario on MuJoCo, its figures in out/
   taskstack run pose_step --sim pybullet --robot path/to/arm.urdf --tool tool0
   taskstack check path/to/arm.urdf                 does every simulator simulate its model?
+  taskstack sweep ramped_lock --param lock_ramp=0.1,0.2,0.4 --seeds 3
+                                                   a scenario over its parameters, a table
 
 taskstack COMMAND --help says more about each command."""
+
+SWEEP_EXAMPLES = """examples:
+  taskstack sweep ramped_lock --param lock_ramp=0.1,0.2,0.4 --param q_noise=0:0.001:3 --seeds 3
+  taskstack sweep paper_6_1_potential_field --param eta=0.1:2:5 --param influence=0.04:0.12:5
+  taskstack sweep pose_step --param step_scale=uniform(0.2,1.5) --samples 100 --ray
+  taskstack sweep pose_step --param step_scale=0.5,1 --ray 10.0.0.5:6379      (a Ray cluster)"""
 
 RUN_EXAMPLES = """examples:
   taskstack run ramped_lock --out out

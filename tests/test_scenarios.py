@@ -134,3 +134,27 @@ def test_priority_move_promotes_the_elbow_above_the_orientation_and_back():
     elbow_error = np.abs(log.error["elbow"][promoted, 0])
     assert elbow_error[-1] < 0.1 * ELBOW_OFFSET  # turned (nearly) to its target
     assert log.max_torque_step() < 0.5
+
+
+def test_scenario_parameters_and_the_runs_own(capsys):
+    """params reach the build (context.param) and the run (duration, faults); a seed makes the
+    noise, so the same seed gives the same run and another seed another; unknown names are
+    listed."""
+    half = run_scenario("pose_step", simulator="integrator", params={"step_scale": 0.5,
+                                                                     "duration": 0.4})  # fmt: skip
+    assert half.log.time[-1] == pytest.approx(0.398)
+    assert half.metrics.tasks["pose:tool0"].max_error == pytest.approx(
+        0.5 * np.linalg.norm([0.05, -0.04, 0.06]), rel=1e-6
+    )
+    noisy = {"q_noise": 1e-3, "duration": 0.2}
+    a, b, c = (run_scenario("pose_step", simulator="integrator", params=noisy, seed=s).log
+               for s in (1, 1, 2))  # fmt: skip
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert np.abs(a.tau - c.tau).max() > 1e-3
+    with pytest.raises(UnknownNameError, match=r"'step_scale', 'duration', 'mass_scale'"):
+        run_scenario("pose_step", simulator="integrator", params={"step": 1.0})
+    from taskstack.cli import main
+
+    assert main(["run", "pose_step", "--sim", "integrator", "--param", "step_scale=0.5",
+                 "--param", "duration=0.2", "--quiet"]) == 0  # fmt: skip
+    assert "pose_step on robot arm6" in capsys.readouterr().out

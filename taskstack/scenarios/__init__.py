@@ -10,6 +10,7 @@ Scenarios register through the ``taskstack_register_scenarios`` hook, so a plugi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Callable, Mapping
@@ -21,7 +22,7 @@ import numpy as np
 
 from taskstack.controller import Controller
 from taskstack.dynamics import DynamicsBackend, FrameState, ModelInfo
-from taskstack.errors import DataError, TaskError
+from taskstack.errors import DataError, TaskError, UnknownNameError
 from taskstack.faults import Faults
 from taskstack.log import RunLog
 from taskstack.metrics import RunMetrics, summarize
@@ -48,12 +49,24 @@ class ScenarioContext:
         robot: the robot description.
         model: its ModelInfo (joint names and limits, frame names).
         q0: start configuration (n,), rad.
+        params: the scenario's parameters (its ``Scenario.parameters`` defaults, with the run's
+            values over them), name → value.
+        rng: random numbers for the run (targets or starts drawn at random), seeded by
+            ``run_scenario(seed=...)``: the same seed, the same run.
     """
 
     robot: RobotDescription
     model: ModelInfo
     q0: np.ndarray
     dynamics: DynamicsBackend = field(repr=False)
+    params: Mapping[str, float] = field(default_factory=dict)
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
+
+    def param(self, name: str) -> float:
+        """The value of parameter ``name``; UnknownNameError lists the parameters."""
+        if name not in self.params:
+            raise UnknownNameError("scenario parameter", name, sorted(self.params))
+        return self.params[name]
 
     def frame(self, name: str | None = None, q: np.ndarray | None = None) -> FrameState:
         """Kinematics of frame ``name`` (default: the robot's tool frame) at q (default q0), at rest."""
@@ -75,6 +88,9 @@ class Scenario:
         start: optional ``RobotDescription -> q0`` (rad); default the robot's home configuration.
         friction: joint friction applied in simulation (see JointFriction); None: none.
         summary: one line for ``taskstack list``.
+        parameters: what a run (and a sweep, :mod:`taskstack.sweep`) may set, name → default;
+            ``build`` reads them with ``context.param(name)``. Besides these every scenario
+            takes the run's own (:data:`RUN_PARAMETERS`): the duration and the faults.
     """
 
     build: Callable[[ScenarioContext], Stack]
@@ -85,6 +101,13 @@ class Scenario:
     start: Callable[[RobotDescription], np.ndarray] | None = None
     friction: JointFriction | None = None
     summary: str = ""
+    parameters: Mapping[str, float] = field(default_factory=dict)
+
+
+#: Parameters every scenario takes: the run's duration (s) and the faults
+#: (:class:`~taskstack.faults.Faults`: mass_scale, q_noise rad, dq_noise rad/s, delay ticks,
+#: drop probability).
+RUN_PARAMETERS = ("duration", "mass_scale", "q_noise", "dq_noise", "delay", "drop")
 
 
 @dataclass(frozen=True)
@@ -113,6 +136,8 @@ def run_scenario(
     torque_limits: Literal["report", "enforce"] = "report",
     saturate: bool = False,
     faults: Faults | None = None,
+    params: Mapping[str, float] | None = None,
+    seed: int = 0,
 ) -> ScenarioResult:
     """Run ``scenario`` (a Scenario or a registered name) on ``simulator``.
 
@@ -130,6 +155,10 @@ def run_scenario(
         saturate: the simulated actuators saturate at those limits (:func:`~taskstack.runner.run`).
         faults: a simulated robot that differs from the controller's model, noise, delay and
             dropped ticks (:class:`~taskstack.faults.Faults`).
+        params: values of the scenario's parameters (``Scenario.parameters``) and of the run's
+            (:data:`RUN_PARAMETERS`: ``duration``, and the faults' fields, which then override
+            ``faults``'s); UnknownNameError lists them.
+        seed: of ``context.rng`` and of the faults' random draws.
     """
     name = scenario if isinstance(scenario, str) else "scenario"
     spec: Scenario = (
@@ -137,12 +166,20 @@ def run_scenario(
     )
     if not isinstance(spec, Scenario):
         raise TaskError(f"a scenario must be a Scenario or a registered name, got {scenario!r}")
+    values = _parameters(spec, name, params)
+    if "duration" in values:
+        duration = values["duration"]
+    faults = _faults(faults, values, seed)
     description = load_robot(spec.robot if robot is None else robot)
     controller_dynamics = registry().dynamics.get_obj(dynamics)(description)
     q0 = np.array(
         description.home_q if spec.start is None else spec.start(description), dtype=float
     )
-    context = ScenarioContext(description, controller_dynamics.model, q0, controller_dynamics)
+    scenario_params = {k: v for k, v in values.items() if k in spec.parameters}
+    context = ScenarioContext(
+        description, controller_dynamics.model, q0, controller_dynamics,
+        params={**spec.parameters, **scenario_params}, rng=np.random.default_rng(seed),
+    )  # fmt: skip
     stack = spec.build(context)
     controller = Controller(
         description, stack, dynamics=controller_dynamics, torque_limits=torque_limits
@@ -199,6 +236,31 @@ def run_scenario(
             files.extend(figures)
             files.append(write_report(folder, title, metrics.table(), figures))
     return ScenarioResult(name, description.name, simulator, log, metrics, tuple(files))
+
+
+def _parameters(spec: Scenario, name: str, params: Mapping[str, float] | None) -> dict[str, float]:
+    """``params`` checked against the scenario's parameters and the run's, as floats."""
+    values: dict[str, float] = {}
+    known = [*spec.parameters, *RUN_PARAMETERS]
+    for key, value in (params or {}).items():
+        if key not in known:
+            raise UnknownNameError("parameter", key, known)
+        try:
+            values[key] = float(value)
+        except (TypeError, ValueError):
+            raise TaskError(f"parameter {key!r} must be a number, got {value!r}") from None
+    return values
+
+
+def _faults(faults: Faults | None, values: Mapping[str, float], seed: int) -> Faults | None:
+    """``faults`` with the fault parameters among ``values`` over its fields (and ``seed``)."""
+    fields = {k: v for k, v in values.items() if k in RUN_PARAMETERS and k != "duration"}
+    if not fields:
+        return faults if faults is None or seed == 0 else dataclasses.replace(faults, seed=seed)
+    if "delay" in fields:
+        fields["delay"] = round(fields["delay"])
+    base = faults if faults is not None else Faults()
+    return dataclasses.replace(base, **fields, seed=seed)  # type: ignore[arg-type]
 
 
 def _write_outputs(

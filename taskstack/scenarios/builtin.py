@@ -24,7 +24,7 @@ def pose_step(context: ScenarioContext) -> Stack:
     start = context.frame()
     pose = Pose(
         context.robot.tool_frame,
-        position=np.array(start.position_in_world) + STEP_IN_WORLD,
+        position=np.array(start.position_in_world) + context.param("step_scale") * STEP_IN_WORLD,
         rotation=np.array(start.rotation_in_world),
     )
     return Stack([Level([pose], name="main"), Level([JointPosture(context.q0)], name="posture")])
@@ -44,8 +44,9 @@ def ramped_lock(context: ScenarioContext) -> Stack:
     stack.add_level("lock", above="main")
     first_joint = context.model.joint_names[0]
     lock = JointPosture(joints=[first_joint], name="lock")  # holds where it is when it starts
-    stack.insert(lock, into="lock", over=LOCK_RAMP, at=LOCK_START)
-    stack.remove(lock, over=LOCK_RAMP, at=LOCK_END)
+    ramp, begin = context.param("lock_ramp"), context.param("lock_start")
+    stack.insert(lock, into="lock", over=ramp, at=begin)
+    stack.remove(lock, over=ramp, at=begin + (LOCK_END - LOCK_START))
     return stack
 
 
@@ -64,25 +65,36 @@ def priority_move(context: ScenarioContext) -> Stack:
     tool = context.robot.tool_frame
     third = context.model.joint_names[2]
     elbow = JointPosture(
-        context.q0[2:3] + ELBOW_OFFSET, joints=[third], name="elbow", kp=100.0, kv=20.0
-    )
+        context.q0[2:3] + context.param("elbow_offset"), joints=[third], name="elbow",
+        kp=100.0, kv=20.0,
+    )  # fmt: skip
+    over = context.param("move_over")
     stack = Stack([
         Level([Position(tool, path)], name="position"),
         Level([Orientation(tool, np.array(start.rotation_in_world))], name="orientation"),
         Level([elbow], name="elbow"),
         Level([JointPosture(context.q0)], name="posture"),
     ])  # fmt: skip
-    stack.move(elbow, to="position", over=MOVE_OVER, at=PROMOTE_AT)  # above the orientation
-    stack.move(elbow, to="elbow", over=MOVE_OVER, at=DEMOTE_AT)  # and back below it
+    stack.move(elbow, to="position", over=over, at=PROMOTE_AT)  # above the orientation
+    stack.move(elbow, to="elbow", over=over, at=DEMOTE_AT)  # and back below it
     return stack
 
 
-POSE_STEP = Scenario(pose_step, duration=1.5, summary="tool position step, critically damped")
+POSE_STEP = Scenario(
+    pose_step,
+    duration=1.5,
+    summary="tool position step, critically damped",
+    parameters={"step_scale": 1.0},  # × STEP_IN_WORLD
+)
 RAMPED_LOCK = Scenario(
-    ramped_lock, duration=3.5, summary="tool path with a joint lock ramped in and out (IDVA)"
+    ramped_lock,
+    duration=3.5,
+    summary="tool path with a joint lock ramped in and out (IDVA)",
+    parameters={"lock_ramp": LOCK_RAMP, "lock_start": LOCK_START},  # s; out 1 s after it starts
 )
 PRIORITY_MOVE = Scenario(
     priority_move,
     duration=3.5,
     summary="an elbow posture moved above the tool's orientation and back (stack.move)",
+    parameters={"elbow_offset": ELBOW_OFFSET, "move_over": MOVE_OVER},  # rad, s
 )

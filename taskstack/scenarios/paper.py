@@ -48,7 +48,7 @@ well-conditioned directions. See ``docs/paper.md``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -286,14 +286,19 @@ def limit_and_singularity(context: ScenarioContext) -> Stack:
 
 
 def paper_scenario(
-    build: Callable[[ScenarioContext], Stack], experiment: str, summary: str
+    build: Callable[[ScenarioContext], Stack],
+    experiment: str,
+    summary: str,
+    parameters: Mapping[str, float] | None = None,
 ) -> Scenario:
-    """A Scenario of ``experiment``'s duration and start configuration."""
+    """A Scenario of ``experiment``'s duration and start configuration (with ``parameters``,
+    name → default, that ``build`` reads)."""
     return Scenario(
         build,
         duration=TIMELINES[experiment].duration,
         start=_start(experiment),
         summary=summary,
+        parameters=dict(parameters or {}),
     )
 
 
