@@ -81,3 +81,12 @@ def test_the_collision_benchmark_runs():
     )
     assert "pairs with derivatives per tick" in done.stdout
     assert "task / every pair with derivatives" in done.stdout
+
+
+def test_the_sweep_benchmark_runs_and_finds_the_tables_identical(capsys):
+    """benchmarks/sweep.py on 8 points: in process, on the process pool and on Ray."""
+    import runpy
+
+    module = runpy.run_path(str(SCRIPT.parent / "sweep.py"))
+    assert module["main"](["--points", "8"]) == 0
+    assert "tables identical on every executor: True" in capsys.readouterr().out
