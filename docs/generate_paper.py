@@ -32,20 +32,13 @@ from pathlib import Path
 import numpy as np
 
 from taskstack.errors import DataError
-from taskstack.log import RunLog
-from taskstack.plugins import registry
 from taskstack.robots import load
 from taskstack.scenarios import ScenarioResult, run_scenario
 from taskstack.scenarios.collision import OBSTACLE_BELOW_PATH, OBSTACLE_RADIUS
 from taskstack.scenarios.paper import (
     EXPERIMENTS,
-    PAPER_BUFFER,
-    in_buffer,
     paper_figure,
-    paper_limits,
-    setup,
-    singular_split,
-    velocity_reversals,
+    paper_measurements,
 )
 from taskstack.tasks.collision import DEFAULT_BUFFER, DEFAULT_SAFETY
 
@@ -68,8 +61,6 @@ TABLES = {
     "6.3": ("paper_6_3_limit_and_singularity",),
     "collision": (COLLISION,),
 }
-#: Time after the last constraint activity from which the tool counts as "after", s.
-SETTLE = 0.3
 
 
 @dataclass(frozen=True)
@@ -83,72 +74,6 @@ class Job:
     @property
     def folder(self) -> Path:
         return FIGURES / f"{self.scenario}-{self.robot}-{self.simulator}"
-
-
-def constraint_activity(log: RunLog, tool: str) -> np.ndarray:
-    """Ticks (bool) at which a constraint acts: a joint-limit or potential-field block with h > 0,
-    or a faded singular direction (h < 1)."""
-    active = np.zeros(len(log.time), dtype=bool)
-    for name, h in log.activation.items():
-        if name.startswith(("joint_limits:", "potential_field_limits:")):
-            active |= np.nan_to_num(h) > 0.0
-    for h in log.singular_activation.values():
-        active |= np.nan_to_num(h, nan=1.0).min(axis=1) < 1.0
-    return active
-
-
-def paper_measurements(result: ScenarioResult) -> dict:
-    """Spec §9's measurements of one run: limit margin, torque step, velocity reversals, tool
-    error before, during and after the constraints act (mm), and σ, h of the singular direction."""
-    log, experiment = result.log, EXPERIMENTS[result.scenario]
-    robot = load(result.robot)
-    dynamics = registry().dynamics.get_obj("pinocchio")(robot)
-    tool = robot.tool_frame
-    error = np.linalg.norm(log.error[f"position:{tool}"], axis=1)
-    orientation = np.linalg.norm(log.error[f"orientation:{tool}"], axis=1)
-    active = constraint_activity(log, tool)
-    out: dict = {
-        "max_torque_step": log.max_torque_step(),
-        "torque_limit_ratio": result.metrics.torque_limit_ratio,
-        "orientation_error_max": float(orientation.max()),
-        "final_error": float(error[-1]),
-    }
-    if active.any():
-        on = np.flatnonzero(active)
-        settled = np.searchsorted(log.time, log.time[on[-1]] + SETTLE)
-        out |= {
-            "constraint_start": float(log.time[on[0]]),
-            "constraint_end": float(log.time[on[-1]]),
-            "error_before": float(error[: on[0]].max()) if on[0] else 0.0,
-            "error_during": float(error[active].max()),
-            "error_after": float(error[settled:].max()) if settled < len(error) else None,
-        }
-    spec = setup(experiment, result.robot)
-    if spec.joint is not None and experiment != "6.2":
-        j = log.joint_names.index(spec.joint)
-        lower, upper = (limit[j] for limit in paper_limits(spec, dynamics.model, robot.home_q))
-        q, dq = log.q[:, j], log.dq[:, j]
-        inside = in_buffer(q, lower, upper, PAPER_BUFFER)
-        h = log.activation.get(f"joint_limits:{spec.joint}")
-        out |= {
-            "joint": spec.joint,
-            "limit_margin": float(np.minimum(q - lower, upper - q).min()),
-            "time_in_buffer": float(inside.sum() * np.median(np.diff(log.time))),
-            "velocity_reversals": velocity_reversals(dq, inside),
-            "max_activation": None if h is None else float(np.nanmax(h)),
-        }
-    if log.singular_values:
-        sigma = log.singular_values["position"][:, 0]
-        h = log.singular_activation["position"][:, 0]
-        split = singular_split(log, robot, dynamics)
-        out |= {
-            "sigma_min": float(np.nanmin(sigma)),
-            "singular_activation_min": float(np.nanmin(h)),
-            "singular_activation_final": float(h[-1]),
-            "error_along_singular_max": float(split.along.max()),
-            "error_across_singular_max": split.across_while_tracking(),
-        }
-    return out
 
 
 def collision_measurements(result: ScenarioResult) -> dict:

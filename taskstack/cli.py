@@ -394,7 +394,7 @@ taskstack COMMAND --help says more about each command."""
 SWEEP_EXAMPLES = """examples:
   taskstack sweep ramped_lock --param lock_ramp=0.1,0.2,0.4 --param q_noise=0:0.001:3 --seeds 3
   taskstack sweep paper_6_1_potential_field --param eta=0.1:2:5 --param influence=0.04:0.12:5
-  taskstack sweep pose_step --param step_scale=uniform(0.2,1.5) --samples 100 --ray
+  taskstack sweep pose_step --param "step_scale=uniform(0.2,1.5)" --samples 100 --ray
   taskstack sweep pose_step --param step_scale=0.5,1 --ray 10.0.0.5:6379      (a Ray cluster)"""
 
 RUN_EXAMPLES = """examples:

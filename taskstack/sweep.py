@@ -2,7 +2,7 @@
 process pool or on a Ray cluster: the same code path, only the executor changes.
 
     taskstack sweep ramped_lock --param lock_ramp=0.1,0.2,0.4 --param q_noise=0:1e-3:3 --seeds 4
-    taskstack sweep ramped_lock --param lock_ramp=uniform(0.1,0.5) --samples 50 --ray
+    taskstack sweep ramped_lock --param "lock_ramp=uniform(0.1,0.5)" --samples 50 --ray
 
     from taskstack.sweep import Axis, sweep
     result = sweep("ramped_lock", [Axis.parse("lock_ramp=0.1,0.2,0.4")], seeds=4, out="sweeps/x")
@@ -168,6 +168,7 @@ class _Job:
 def run_point(job: _Job) -> dict[str, Any]:
     """Run one point; its row: point, seed, parameters, status, message, metrics. A diverged run
     or a set-up error is a row with its status, not an exception."""
+    from taskstack.plugins import registry
     from taskstack.scenarios import run_scenario
 
     point = job.point
@@ -185,6 +186,11 @@ def run_point(job: _Job) -> dict[str, Any]:
     row |= {"status": "ok", "message": ""}
     row |= {name: getattr(metrics, name) for name in RUN_METRICS}
     row["joint_limit_margin"] = min(metrics.joint_limit_margin.values())
+    spec = registry().scenarios.get_obj(job.scenario)
+    if spec.measurements is not None:  # the experiment's own figures
+        for name, value in spec.measurements(result).items():
+            if isinstance(value, bool | int | float) or value is None:
+                row[f"measured/{name}"] = value
     for task, figures in metrics.tasks.items():
         for figure in TASK_METRICS:
             value = getattr(figures, figure)
@@ -416,6 +422,9 @@ def _figures(
                 grid[i, j] = np.nanmedian(good) if good else np.nan
         fig, ax = plt.subplots(figsize=(5, 4), layout="constrained")
         image = ax.imshow(grid, origin="lower", aspect="auto")
+        for (i, j), value in np.ndenumerate(grid):  # each cell's median, written in it
+            if np.isfinite(value):
+                ax.text(j, i, f"{value:.3g}", ha="center", va="center", fontsize=7, color="w")
         ax.set_xticks(range(len(a.values)), [f"{v:.3g}" for v in a.values])
         ax.set_yticks(range(len(b.values)), [f"{v:.3g}" for v in b.values])
         ax.set_xlabel(a.name)

@@ -112,3 +112,15 @@ def test_the_sweep_command(tmp_path, capsys):
     assert (tmp_path / "pose_step-integrator-sweep" / "results.csv").is_file()
     assert main(["sweep", "pose_step", "--param", "step_scale", "--out", str(tmp_path)]) == 2
     assert "NAME=a,b,c" in capsys.readouterr().err
+
+
+def test_a_scenarios_own_measurements_are_columns(tmp_path):
+    """The paper's scenarios measure velocity reversals in the buffer, the limit margin, ...: a
+    sweep row carries them as measured/<name>. The potential field reverses the joint's velocity
+    in its buffer (the paper's Figs. 8–9); IDVA's joint-limit task does not."""
+    field = sweep("paper_6_1_potential_field", [Axis.parse("eta=0.5")], simulator="integrator",
+                  out=tmp_path / "field", jobs=1, plots=False).rows[0]  # fmt: skip
+    idva = sweep("paper_6_1_beyond_range", [Axis.parse("duration=4.4")], simulator="integrator",
+                 out=tmp_path / "idva", jobs=1, plots=False).rows[0]  # fmt: skip
+    assert field["measured/velocity_reversals"] >= 2 and idva["measured/velocity_reversals"] == 0
+    assert idva["measured/limit_margin"] > 0 and field["measured/limit_margin"] > 0

@@ -91,6 +91,9 @@ class Scenario:
         parameters: what a run (and a sweep, :mod:`taskstack.sweep`) may set, name → default;
             ``build`` reads them with ``context.param(name)``. Besides these every scenario
             takes the run's own (:data:`RUN_PARAMETERS`): the duration and the faults.
+        measurements: optional ``ScenarioResult -> {name: value}``, the experiment's own figures
+            of a run (the paper's: velocity reversals in a buffer, the tool's error while a
+            constraint acts, ...); a sweep's rows carry them as ``measured/<name>``.
     """
 
     build: Callable[[ScenarioContext], Stack]
@@ -102,6 +105,7 @@ class Scenario:
     friction: JointFriction | None = None
     summary: str = ""
     parameters: Mapping[str, float] = field(default_factory=dict)
+    measurements: Callable[[ScenarioResult], Mapping[str, object]] | None = None
 
 
 #: Parameters every scenario takes: the run's duration (s) and the faults

@@ -51,6 +51,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +61,7 @@ from taskstack.errors import ShapeError, TaskError, UnknownNameError
 from taskstack.log import RunLog
 from taskstack.plugins import Registry, registry
 from taskstack.references import MinimumJerk, ReferenceSample
-from taskstack.robots import RobotDescription
+from taskstack.robots import RobotDescription, load
 from taskstack.scenarios import Scenario, ScenarioContext, ScenarioResult
 from taskstack.stack import Level, Stack
 from taskstack.tasks import JointLimits, JointPosture, Orientation, Position, TaskBase
@@ -285,6 +286,76 @@ def limit_and_singularity(context: ScenarioContext) -> Stack:
     return paper_stack(context, "6.3", limits=_joint_limits(context, "6.3"), singular=True)
 
 
+#: Time after the last constraint activity from which the tool counts as "after", s.
+SETTLE = 0.3
+
+
+def constraint_activity(log: RunLog, tool: str) -> np.ndarray:
+    """Ticks (bool) at which a constraint acts: a joint-limit or potential-field block with h > 0,
+    or a faded singular direction (h < 1)."""
+    active = np.zeros(len(log.time), dtype=bool)
+    for name, h in log.activation.items():
+        if name.startswith(("joint_limits:", "potential_field_limits:")):
+            active |= np.nan_to_num(h) > 0.0
+    for h in log.singular_activation.values():
+        active |= np.nan_to_num(h, nan=1.0).min(axis=1) < 1.0
+    return active
+
+
+def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
+    """Spec §9's measurements of one run: limit margin, torque step, velocity reversals, tool
+    error before, during and after the constraints act (mm), and σ, h of the singular direction."""
+    log, experiment = result.log, EXPERIMENTS[result.scenario]
+    robot = load(result.robot)
+    dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+    tool = robot.tool_frame
+    error = np.linalg.norm(log.error[f"position:{tool}"], axis=1)
+    orientation = np.linalg.norm(log.error[f"orientation:{tool}"], axis=1)
+    active = constraint_activity(log, tool)
+    out: dict[str, Any] = {
+        "max_torque_step": log.max_torque_step(),
+        "torque_limit_ratio": result.metrics.torque_limit_ratio,
+        "orientation_error_max": float(orientation.max()),
+        "final_error": float(error[-1]),
+    }
+    if active.any():
+        on = np.flatnonzero(active)
+        settled = np.searchsorted(log.time, log.time[on[-1]] + SETTLE)
+        out |= {
+            "constraint_start": float(log.time[on[0]]),
+            "constraint_end": float(log.time[on[-1]]),
+            "error_before": float(error[: on[0]].max()) if on[0] else 0.0,
+            "error_during": float(error[active].max()),
+            "error_after": float(error[settled:].max()) if settled < len(error) else None,
+        }
+    spec = setup(experiment, result.robot)
+    if spec.joint is not None and experiment != "6.2":
+        j = log.joint_names.index(spec.joint)
+        lower, upper = (limit[j] for limit in paper_limits(spec, dynamics.model, robot.home_q))
+        q, dq = log.q[:, j], log.dq[:, j]
+        inside = in_buffer(q, lower, upper, PAPER_BUFFER)
+        h = log.activation.get(f"joint_limits:{spec.joint}")
+        out |= {
+            "joint": spec.joint,
+            "limit_margin": float(np.minimum(q - lower, upper - q).min()),
+            "time_in_buffer": float(inside.sum() * np.median(np.diff(log.time))),
+            "velocity_reversals": velocity_reversals(dq, inside),
+            "max_activation": None if h is None else float(np.nanmax(h)),
+        }
+    if log.singular_values:
+        sigma = log.singular_values["position"][:, 0]
+        h = log.singular_activation["position"][:, 0]
+        split = singular_split(log, robot, dynamics)
+        out |= {
+            "sigma_min": float(np.nanmin(sigma)),
+            "singular_activation_min": float(np.nanmin(h)),
+            "singular_activation_final": float(h[-1]),
+            "error_along_singular_max": float(split.along.max()),
+            "error_across_singular_max": split.across_while_tracking(),
+        }
+    return out
+
+
 def paper_scenario(
     build: Callable[[ScenarioContext], Stack],
     experiment: str,
@@ -299,6 +370,7 @@ def paper_scenario(
         start=_start(experiment),
         summary=summary,
         parameters=dict(parameters or {}),
+        measurements=paper_measurements,
     )
 
 
