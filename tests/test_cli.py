@@ -87,7 +87,12 @@ def test_ctrl_c_exits_130_and_keeps_the_partial_log(tmp_path):
 
     command = [sys.executable, "-m", "taskstack.cli", "run", "ramped_lock", "--sim", "integrator",
                "--duration", "1e9", "--out", str(tmp_path)]  # fmt: skip
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    def default_sigint() -> None:  # a shell's background job (CI) starts with SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    process = subprocess.Popen(
+        command, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     folder = tmp_path / "ramped_lock-arm6-integrator"
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(process.stderr.readline, "")))

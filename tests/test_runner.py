@@ -216,6 +216,7 @@ def test_a_ctrl_c_swallowed_inside_a_tick_still_stops_the_run(arm6):
 
     controller = Controller(arm6, Stack([[JointPosture()]]))
     ticks = []
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # CI: may be ignored
 
     def swallowing(record):
         ticks.append(record.time)
@@ -227,7 +228,10 @@ def test_a_ctrl_c_swallowed_inside_a_tick_still_stops_the_run(arm6):
             except KeyboardInterrupt:
                 pass  # what a C callback boundary does to it
 
-    with pytest.raises(KeyboardInterrupt) as info:
-        run(controller, _integrator(arm6), 1.0, on_tick=swallowing)
+    try:
+        with pytest.raises(KeyboardInterrupt) as info:
+            run(controller, _integrator(arm6), 1.0, on_tick=swallowing)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     assert info.value.stopped_tick == 5 and len(ticks) == 5
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
