@@ -221,16 +221,20 @@ def paper_limits(spec: Setup, model: ModelInfo, home: np.ndarray) -> tuple[np.nd
 def _tool_tasks(
     context: ScenarioContext, spec: Setup, timeline: Timeline
 ) -> tuple[Orientation, Position]:
-    """The tool's orientation, held, and its position following the setup's path. The paper's
-    stacks fade singular directions only where it says (the position level of 6.2 and 6.3, with
-    its thresholds): the automatic filter of frame tasks is off here."""
+    """The tool's orientation, held, and its position following the setup's path (its far end
+    ``target_scale`` times the setup's displacement; ``feedforward`` 0: the paper's law (43),
+    without the path's velocity and acceleration). The paper's stacks fade singular directions
+    only where it says (the position level of 6.2 and 6.3, with its thresholds): the automatic
+    filter of frame tasks is off here."""
     start = context.frame()
     p0 = np.array(start.position_in_world)
-    path = ThereAndBack(p0, p0 + np.array(spec.displacement), timeline)
+    far = p0 + context.param("target_scale") * np.array(spec.displacement)
+    path = ThereAndBack(p0, far, timeline)
     tool = context.robot.tool_frame
+    feedforward = bool(context.param("feedforward"))  # 0: the paper's law (43)
     return (
         Orientation(tool, np.array(start.rotation_in_world), singular=False),
-        Position(tool, path, singular=False),
+        Position(tool, path, singular=False, feedforward=feedforward),
     )
 
 
@@ -362,16 +366,23 @@ def paper_scenario(
     summary: str,
     parameters: Mapping[str, float] | None = None,
 ) -> Scenario:
-    """A Scenario of ``experiment``'s duration and start configuration (with ``parameters``,
-    name → default, that ``build`` reads)."""
+    """A Scenario of ``experiment``'s duration and start configuration, with the paper's
+    parameters (:data:`PAPER_PARAMETERS`) and ``parameters`` (name → default) that ``build``
+    reads, and the paper's measurements."""
     return Scenario(
         build,
         duration=TIMELINES[experiment].duration,
         start=_start(experiment),
         summary=summary,
-        parameters=dict(parameters or {}),
+        parameters={**PAPER_PARAMETERS, **(parameters or {})},
         measurements=paper_measurements,
     )
+
+
+#: Every paper scenario's parameters: the tool's target as a multiple of the setup's displacement
+#: (> 1: further beyond the joint's range), and the position law (1: with the path's velocity
+#: and acceleration fed forward; 0: the paper's law (43), which trails a moving target).
+PAPER_PARAMETERS = {"target_scale": 1.0, "feedforward": 1.0}
 
 
 JOINT_LIMIT = paper_scenario(
