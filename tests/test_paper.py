@@ -15,6 +15,7 @@ from taskstack.scenarios.paper import (
     PAPER_LIMIT,
     SCENARIOS,
     in_buffer,
+    paper_measurements,
     setup,
     singular_split,
     velocity_reversals,
@@ -179,3 +180,25 @@ def test_mujoco_and_pybullet_give_the_same_trajectories():
 
 def test_scenarios_registered():
     assert set(SCENARIOS) <= set(registry().scenarios)
+
+
+def test_the_paper_faithful_law_trails_its_path_and_targets_scale():
+    """feedforward=0 is the paper's law (43): the tool trails its moving target by centimetres
+    before any constraint acts (with feed-forward: hundredths of a millimetre); target_scale
+    moves the far end of the path."""
+    from taskstack.scenarios import run_scenario
+
+    runs = {}
+    for ff in (1.0, 0.0):
+        result = run_scenario(
+            "paper_6_1_beyond_range", simulator="integrator", params={"feedforward": ff}
+        )
+        runs[ff] = paper_measurements(result)
+    assert runs[1.0]["error_before"] < 1e-4 and runs[0.0]["error_before"] > 5e-3
+    near, far = (
+        run_scenario("paper_6_1_beyond_range", simulator="integrator", params={"target_scale": s})
+        for s in (1.0, 1.5)
+    )
+    x_near, x_far = (r.log.x_desired["position:tool0"][-1] for r in (near, far))
+    x0 = near.log.x_desired["position:tool0"][0]
+    np.testing.assert_allclose(x_far - x0, 1.5 * (x_near - x0), atol=1e-12)
