@@ -87,6 +87,7 @@ def _run(args: argparse.Namespace) -> int:
         saturate=args.saturate,
         faults=faults,
         params=_run_params(args.param),
+        seed=args.seed,
     )
     files = list(result.files)
     if args.figures == "paper" and out is not None:
@@ -322,7 +323,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     faults.add_argument("--dq-noise", type=float, default=0.0, help="noise on q̇, rad/s (std)")
     faults.add_argument("--delay", type=int, default=0, help="state delay, ticks")
     faults.add_argument("--drop", type=float, default=0.0, help="probability of a dropped tick")
-    faults.add_argument("--seed", type=int, default=0, help="seed of the faults' draws")
+    faults.add_argument(
+        "--seed", type=int, default=0, help="seed of the run's random draws (faults, scenario)"
+    )
     run.set_defaults(handler=_run)
     sweeping = commands.add_parser(
         "sweep",

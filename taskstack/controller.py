@@ -18,7 +18,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal, NamedTuple, cast
+from typing import Any, Literal, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -171,8 +171,11 @@ class Controller:
         self._warned_velocity = False
         self._method, self._rank_rtol, self._max_subsets = method, rank_rtol, max_subsets
         # Row scales of the tasks in automatically filtered levels, by id (the task kept alive).
-        self._row_scales: dict[int, tuple[TaskBase, np.ndarray]] = {}
-        self._level_scales: dict[int, tuple[Level, tuple[TaskBase, ...], dict | None]] = {}
+        # (the objects kept alive: ids stay theirs)
+        self._row_scales: dict[
+            tuple[int, tuple[int, ...]], tuple[TaskBase, tuple[TaskBase, ...], np.ndarray]
+        ] = {}
+        self._level_scales: dict[int, tuple[Any, ...]] = {}
         for level in self.stack.levels:
             self._scales_of(level)
 
@@ -186,25 +189,35 @@ class Controller:
         return level.singular if isinstance(level.singular, SingularFilter) else None
 
     def _scales_of(self, level: Level) -> dict[int, np.ndarray] | None:
-        """The row scale of each task of an automatically filtered level (sampled once per task,
-        at set-up or, for a task inserted later, at its first tick, in the null space of the
-        tasks then fully in the levels above); None if the level is not. Recomputed only when
-        the level's tasks change."""
-        tasks = level.tasks
+        """The row scale of each task of an automatically filtered level, in the null space of
+        the tasks fully in the levels above (sampled at set-up or, when the level's tasks or the
+        steady tasks above it change — an insertion, a move —, at that tick); None if the level
+        is not filtered automatically."""
+        version = self.stack.version
         cached = self._level_scales.get(id(level))
-        if cached is not None and cached[0] is level and cached[1] == tasks:
+        if cached is not None and cached[0] is level and cached[3] == version:
+            return cached[2]
+        tasks = level.tasks
+        above = self.stack.steady_tasks_above(level)
+        above_key = tuple(id(t) for t in above)
+        if (
+            cached is not None
+            and cached[0] is level
+            and cached[1] == tasks
+            and cached[4] == above_key
+        ):
+            self._level_scales[id(level)] = (level, tasks, cached[2], version, above_key)
             return cached[2]
         scales: dict[int, np.ndarray] | None = None
         if _automatic(level):
             scales = {}
-            above = self.stack.steady_tasks_above(level)
             for task in tasks:
-                key = id(task)
+                key = (id(task), above_key)
                 if key not in self._row_scales:
                     scale = row_scale(self.dynamics, task, above=above).scale
-                    self._row_scales[key] = (task, scale)
-                scales[key] = self._row_scales[key][1]
-        self._level_scales[id(level)] = (level, tasks, scales)
+                    self._row_scales[key] = (task, above, scale)
+                scales[id(task)] = self._row_scales[key][2]
+        self._level_scales[id(level)] = (level, tasks, scales, version, above_key)
         return scales
 
     @property

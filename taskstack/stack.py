@@ -119,7 +119,9 @@ class Stack:
         self._model: ModelInfo | None = None
         self._frames: tuple[int, ...] | None = None  # cache, reset whenever the tasks change
         self._now: float | None = None  # time of the last tick seen by active()
-        self._pending: list[tuple[float | None, Callable[[], None], str]] = []  # moves, swaps
+        self._pending: list[tuple[float | None, Callable[[float], None], str]] = []  # moves, swaps
+        #: Counts the changes of which tasks are where and fully in (what caches key on).
+        self.version = 0
         for level in levels:
             self._append(level if isinstance(level, Level) else Level(level))
         if not self._levels:
@@ -218,7 +220,7 @@ class Stack:
         if self._model is not None:
             task.bind(self._model)
         level._entries.append(_Entry(task, Ramp(1.0, over, h_from=0.0, start=start)))
-        self._frames = None
+        self._changed()
 
     def remove(
         self, task: TaskBase | str, *, over: float = DEFAULT_RAMP, at: float | None = None
@@ -231,6 +233,7 @@ class Stack:
             raise StackError(f"task {entry.task.name!r} is already being removed")
         entry.ramp = Ramp(0.0, over, h_from=1.0, start=self._check_start(at), previous=entry.ramp)
         entry.removing = True
+        self._changed()
 
     def move(
         self,
@@ -251,7 +254,7 @@ class Stack:
         start = self._check_start(at)
         Ramp(1.0, over)  # checks the duration now
 
-        def begin() -> None:
+        def begin(t: float) -> None:
             level, entry = self._find(name)
             if new is level:
                 raise StackError(f"task {name!r} is already in level {level.name!r}")
@@ -259,9 +262,19 @@ class Stack:
                 raise StackError(f"task {name!r} is being removed; it cannot be moved")
             if new not in self._levels:
                 raise StackError(f"level {new.name!r} is no longer in the stack")
+            if any(e.task is entry.task and e.leaving == level.name for e in level._entries):
+                raise StackError(
+                    f"a copy of task {name!r} is still leaving level {level.name!r}; move it "
+                    "again once that copy has left"
+                )
+            if not entry.inserted and entry.value(t) == 0.0:  # its insertion has not begun:
+                level._entries.remove(entry)  # it moves whole, its own ramp with it
+                new._entries.append(entry)
+                self._changed()
+                return
             self._leave(entry, str(level.name), over, start)
             new._entries.append(_Entry(entry.task, _arrival(over, start), inserted=entry.inserted))
-            self._frames = None
+            self._changed()
 
         self._schedule(start, begin, f"move of task {name!r} to level {new.name!r}")
 
@@ -279,10 +292,15 @@ class Stack:
         start = self._check_start(at)
         Ramp(1.0, over)
 
-        def begin() -> None:
+        def begin(t: float) -> None:
             for level in (first, second):
                 if level not in self._levels:
                     raise StackError(f"level {level.name!r} is no longer in the stack")
+                if any(lv._leaving_from == level.name for lv in self._levels):
+                    raise StackError(
+                        f"level {level.name!r} is still being swapped; swap it again once its "
+                        "leaving copies have gone"
+                    )
                 if any(e.removing for e in level._entries):
                     raise StackError(
                         f"level {level.name!r} has tasks being removed or moved; swap it once "
@@ -305,7 +323,7 @@ class Stack:
             self._levels[i], self._levels[j] = second, first
             self._levels.insert(max(i, j), ghosts[1] if i < j else ghosts[0])
             self._levels.insert(min(i, j), ghosts[0] if i < j else ghosts[1])
-            self._frames = None
+            self._changed()
 
         self._schedule(start, begin, f"swap of levels {first.name!r} and {second.name!r}")
 
@@ -327,7 +345,7 @@ class Stack:
             self._pending = [p for p in self._pending if p not in due]
             for _, begin, what in due:
                 try:
-                    begin()
+                    begin(t)
                 except StackError as exc:
                     raise StackError(f"the {what} could not start at t = {t} s: {exc}") from None
         for level in self._levels:
@@ -338,13 +356,15 @@ class Stack:
                 if entry.ramp.finished(t):
                     if entry.removing:
                         level._entries.remove(entry)
-                        self._frames = None
+                        self._changed()
                     else:
                         entry.ramp = None  # fully in
+                        self._changed()
         if any(lv._leaving_from is not None and not lv._entries for lv in self._levels):
             self._levels = [  # a swap's temporary levels go once their tasks have left
                 lv for lv in self._levels if lv._leaving_from is None or lv._entries
             ]
+            self._changed()
 
     def enter(self, state: DynamicsState, t: float) -> None:
         """Call :meth:`~taskstack.tasks.TaskBase.on_insert` of every task at its first tick in the
@@ -381,8 +401,13 @@ class Stack:
         entry.ramp = Ramp(0.0, over, h_from=1.0, start=start, previous=entry.ramp)
         entry.removing, entry.leaving = True, level
 
-    def _schedule(self, start: float | None, begin: Callable[[], None], what: str) -> None:
-        """Run ``begin`` at the first tick at or after ``start`` (None: the next tick)."""
+    def _changed(self) -> None:
+        """The tasks or their places changed: frames and caches are stale."""
+        self._frames = None
+        self.version += 1
+
+    def _schedule(self, start: float | None, begin: Callable[[float], None], what: str) -> None:
+        """Run ``begin(t)`` at the first tick t at or after ``start`` (None: the next tick)."""
         self._pending.append((start, begin, what))
 
     def _check_start(self, at: float | None) -> float | None:
@@ -421,7 +446,7 @@ class Stack:
                 task.bind(self._model)
         self._levels.insert(len(self._levels) if index is None else index, level)
         level._owner = self
-        self._frames = None
+        self._changed()
 
     def _check_new_names(self, tasks: Iterable[TaskBase]) -> None:
         names = [task.name for task in self.tasks]

@@ -20,10 +20,12 @@ and its seed, without figures: the same point, the same numbers, whatever runs i
 The folder of a sweep holds ``sweep.json`` (what was asked), ``points/<key>.json`` per point done
 (its parameters, seed, status and metrics; written as the points finish), ``results.csv`` (one row
 per point, in point order: columns ``point``, ``seed``, the parameters, ``status`` — ``ok``,
-``diverged`` or ``error`` —, ``message`` and the metrics, a task's as ``<task>/<figure>``) and,
+``diverged`` or ``error`` —, ``message`` and the metrics, a task's as ``<task>/<figure>``, a
+scenario's own measurements as ``measured/<name>``) and,
 with matplotlib, ``summary.png`` (success rate and a metric against each swept parameter) and
 ``heatmap.png`` (the metric's median over the first two grid axes). A sweep run again in the same
-folder skips the points already there, so an interrupted sweep resumes.
+folder skips the points already there (but runs again those that could not start, ``error``),
+so an interrupted sweep resumes.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from taskstack.errors import (
     SimulatorError,
     TaskError,
     TaskstackError,
+    UnknownNameError,
 )
 
 #: The run's own metrics a row carries (RunMetrics fields), besides the tasks'.
@@ -182,6 +185,9 @@ def run_point(job: _Job) -> dict[str, Any]:
         return row | {"status": "diverged", "message": str(exc).splitlines()[0]}
     except TaskstackError as exc:
         return row | {"status": "error", "message": str(exc).splitlines()[0]}
+    except Exception as exc:  # a bug of a plugin, say: this point's row, not the sweep's end
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return row | {"status": "error", "message": f"{type(exc).__name__}: {first}"}
     metrics = result.metrics
     row |= {"status": "ok", "message": ""}
     row |= {name: getattr(metrics, name) for name in RUN_METRICS}
@@ -218,10 +224,13 @@ def _process_pool(workers: int) -> Executor:
         # and notebooks need no __main__ guard (spawn, elsewhere, needs one)
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        try:
             futures = [pool.submit(run_point, job) for job in jobs]
             for future in as_completed(futures):
                 yield future.result()
+        finally:  # stopped (Ctrl-C, a worker lost): what is done is written, the rest dropped
+            pool.shutdown(wait=False, cancel_futures=True)
 
     return execute
 
@@ -284,8 +293,13 @@ def sweep(
         progress: called with (points done, points) as they finish.
     """
     from taskstack.plugins import registry
+    from taskstack.scenarios import RUN_PARAMETERS
 
-    registry().scenarios.get_obj(scenario)  # UnknownNameError lists the scenarios
+    spec = registry().scenarios.get_obj(scenario)  # UnknownNameError lists the scenarios
+    known = [*spec.parameters, *RUN_PARAMETERS]
+    for axis in axes:  # before anything runs or is written
+        if axis.name not in known:
+            raise UnknownNameError("parameter", axis.name, known)
     folder = Path(out)
     todo = points(axes, seeds=seeds, samples=samples)
     asked = {
@@ -297,10 +311,14 @@ def sweep(
     done_dir.mkdir(exist_ok=True)
     keys = {p.index: p.key(scenario, robot, simulator) for p in todo}
     rows: dict[int, dict[str, Any]] = {}
-    for point in todo:
+    for point in todo:  # done: a readable row that did not fail to start (errors run again)
         path = done_dir / f"{keys[point.index]}.json"
-        if path.is_file():
-            rows[point.index] = json.loads(path.read_text(encoding="utf-8"))
+        try:
+            row = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if row.get("status") != "error":
+            rows[point.index] = row
     jobs_left = [_Job(p, scenario, robot, simulator) for p in todo if p.index not in rows]
     if executor == "ray":
         execute = _ray(ray_address)
@@ -315,7 +333,10 @@ def sweep(
     for row in execute(jobs_left) if jobs_left else iter(()):
         index = int(row["point"])
         text = json.dumps(_finite(row), indent=1, allow_nan=False)
-        (done_dir / f"{keys[index]}.json").write_text(text + "\n", encoding="utf-8")
+        final = done_dir / f"{keys[index]}.json"
+        partial = final.with_suffix(".tmp")
+        partial.write_text(text + "\n", encoding="utf-8")
+        os.replace(partial, final)  # whole or not at all, even if stopped here
         rows[index] = json.loads(text)
         ran += 1
         if progress is not None:

@@ -14,7 +14,7 @@ from taskstack.references import MinimumJerk
 from taskstack.robots import load
 from taskstack.runner import run
 from taskstack.scenarios import ScenarioContext
-from taskstack.tasks import JointPosture, Pose, Position
+from taskstack.tasks import JointPosture, Orientation, Pose, Position
 
 DT = 0.002
 
@@ -509,3 +509,27 @@ def test_swapping_two_levels_is_continuous_and_ends_exactly_swapped(arm6, start)
         if t > 0.6 + over + 2 * DT:
             worst = max(worst, np.abs(tau - swapped.compute(q, dq, t).tau).max())
     assert worst < 1e-9
+
+
+def test_after_a_move_the_filters_are_those_of_the_stack_built_that_way(arm6):
+    """The automatic filter's scales are measured in the null space of the steady tasks above:
+    after a move they are measured again, so the torque equals that of the stack built with the
+    task there, at any configuration (the filters fading or not)."""
+    def stack(orientation_on_top: bool):
+        ori, pos = Orientation("tool0", np.eye(3)), Position("tool0", [0.3, 0.1, 0.5])
+        top = Level([ori] if orientation_on_top else [], name="top")
+        low = Level([] if orientation_on_top else [ori], name="low")
+        return Stack([top, Level([pos], name="main"), low, Level([JointPosture(arm6.home_q)])])
+
+    moved = Controller(arm6, stack(False))
+    moved.stack.move("orientation:tool0", to="top", over=0.0)
+    moved.compute(arm6.home_q, np.zeros(6), 0.0)
+    built = Controller(arm6, stack(True))
+    rng = np.random.default_rng(0)
+    for k in range(20):
+        q = rng.uniform(-2.0, 2.0, size=6)
+        t = 0.01 * (k + 1)
+        np.testing.assert_allclose(
+            moved.compute(q, np.zeros(6), t).tau, built.compute(q, np.zeros(6), t).tau,
+            rtol=1e-9, atol=1e-8,
+        )  # fmt: skip

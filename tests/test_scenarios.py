@@ -158,3 +158,13 @@ def test_scenario_parameters_and_the_runs_own(capsys):
     assert main(["run", "pose_step", "--sim", "integrator", "--param", "step_scale=0.5",
                  "--param", "duration=0.2", "--quiet"]) == 0  # fmt: skip
     assert "pose_step on robot arm6" in capsys.readouterr().out
+
+
+def test_the_faults_keep_their_seed_unless_a_run_gives_one():
+    from taskstack.faults import Faults
+    from taskstack.scenarios import _faults
+
+    mine = Faults(q_noise=1e-3, seed=3)
+    assert _faults(mine, {"mass_scale": 1.1}, None).seed == 3
+    assert _faults(mine, {}, 7).seed == 7
+    assert _faults(None, {}, 7) is None and _faults(None, {"q_noise": 1e-3}, None).seed == 0

@@ -153,3 +153,23 @@ def test_swap_exchanges_two_levels_through_temporary_ones(dynamics):
     assert stack.level_of("pose:tool0") is main and stack.level_of("lock") is top
     with pytest.raises(StackError, match="two different levels"):
         stack.swap("top", "top")
+
+
+def test_a_move_before_the_insertion_begins_moves_the_task_whole_and_copies_are_unique(dynamics):
+    x = JointPosture(joints=["base_yaw"], name="x")
+    stack = Stack([Level(name="a"), Level(name="b"), Level([JointPosture()], name="p")])
+    stack.bind(dynamics.model)
+    stack.insert(x, "a", over=0.5, at=5.0)
+    stack.move("x", to="b", over=0.5)
+    stack.advance(0.5)
+    rows = {lv.name: [(i.task.name + i.suffix, i.ramp) for i in row]
+            for lv, row in zip(stack.levels, stack.active(0.5), strict=True)}  # fmt: skip
+    assert rows == {"a": [], "b": [("x", 0.0)], "p": [("posture", 1.0)]}  # still due at 5 s
+    stack.advance(5.6)
+    stack.move("x", to="a", over=1.0)  # "x@b" leaves b
+    stack.advance(5.7)
+    stack.move("x", to="b", over=1.0)  # "x@a" leaves a
+    stack.advance(5.8)
+    stack.move("x", to="a", over=1.0)  # b again, while "x@b" is still leaving it
+    with pytest.raises(StackError, match="a copy of task 'x' is still leaving level 'b'"):
+        stack.advance(5.9)

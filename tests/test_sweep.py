@@ -124,3 +124,20 @@ def test_a_scenarios_own_measurements_are_columns(tmp_path):
                  out=tmp_path / "idva", jobs=1, plots=False).rows[0]  # fmt: skip
     assert field["measured/velocity_reversals"] >= 2 and idva["measured/velocity_reversals"] == 0
     assert idva["measured/limit_margin"] > 0 and field["measured/limit_margin"] > 0
+
+
+def test_a_sweep_checks_its_names_first_and_resumes_from_what_it_can_read(tmp_path):
+    with pytest.raises(UnknownNameError, match="'step_scale', 'duration'"):
+        sweep("pose_step", [Axis.parse("stepscale=1,2")], simulator="integrator",
+              out=tmp_path / "typo")  # fmt: skip
+    assert not (tmp_path / "typo").exists()  # nothing written, nothing run
+    axes = [Axis.parse("drop=0.5,2"), Axis.parse("duration=0.2")]
+    first = sweep("pose_step", axes, simulator="integrator", out=tmp_path / "s", jobs=1,
+                  plots=False)  # fmt: skip
+    assert [r["status"] for r in first.rows] == ["ok", "error"]
+    files = sorted((tmp_path / "s" / "points").glob("*.json"))
+    ok_file = next(f for f in files if json.loads(f.read_text())["status"] == "ok")
+    ok_file.write_text("")  # as if stopped while writing it
+    again = sweep("pose_step", axes, simulator="integrator", out=tmp_path / "s", jobs=1,
+                  plots=False)  # fmt: skip
+    assert again.ran == 2 and again.rows == first.rows  # the unreadable one and the error

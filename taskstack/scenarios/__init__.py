@@ -141,7 +141,7 @@ def run_scenario(
     saturate: bool = False,
     faults: Faults | None = None,
     params: Mapping[str, float] | None = None,
-    seed: int = 0,
+    seed: int | None = None,
 ) -> ScenarioResult:
     """Run ``scenario`` (a Scenario or a registered name) on ``simulator``.
 
@@ -162,7 +162,8 @@ def run_scenario(
         params: values of the scenario's parameters (``Scenario.parameters``) and of the run's
             (:data:`RUN_PARAMETERS`: ``duration``, and the faults' fields, which then override
             ``faults``'s); UnknownNameError lists them.
-        seed: of ``context.rng`` and of the faults' random draws.
+        seed: of ``context.rng`` and of the faults' random draws (None: 0 for the former,
+            ``faults.seed`` for the latter).
     """
     name = scenario if isinstance(scenario, str) else "scenario"
     spec: Scenario = (
@@ -182,7 +183,8 @@ def run_scenario(
     scenario_params = {k: v for k, v in values.items() if k in spec.parameters}
     context = ScenarioContext(
         description, controller_dynamics.model, q0, controller_dynamics,
-        params={**spec.parameters, **scenario_params}, rng=np.random.default_rng(seed),
+        params={**spec.parameters, **scenario_params},
+        rng=np.random.default_rng(0 if seed is None else seed),
     )  # fmt: skip
     stack = spec.build(context)
     controller = Controller(
@@ -256,15 +258,21 @@ def _parameters(spec: Scenario, name: str, params: Mapping[str, float] | None) -
     return values
 
 
-def _faults(faults: Faults | None, values: Mapping[str, float], seed: int) -> Faults | None:
-    """``faults`` with the fault parameters among ``values`` over its fields (and ``seed``)."""
-    fields = {k: v for k, v in values.items() if k in RUN_PARAMETERS and k != "duration"}
-    if not fields:
-        return faults if faults is None or seed == 0 else dataclasses.replace(faults, seed=seed)
+def _faults(
+    faults: Faults | None, values: Mapping[str, float], seed: int | None
+) -> Faults | None:
+    """``faults`` with the fault parameters among ``values`` over its fields, and ``seed`` (None:
+    its own)."""
+    fields: dict[str, object] = {
+        k: v for k, v in values.items() if k in RUN_PARAMETERS and k != "duration"
+    }
     if "delay" in fields:
-        fields["delay"] = round(fields["delay"])
-    base = faults if faults is not None else Faults()
-    return dataclasses.replace(base, **fields, seed=seed)  # type: ignore[arg-type]
+        fields["delay"] = round(values["delay"])
+    if seed is not None:
+        fields["seed"] = seed
+    if not fields or (faults is None and set(fields) == {"seed"}):
+        return faults
+    return dataclasses.replace(faults if faults is not None else Faults(), **fields)  # type: ignore[arg-type]
 
 
 def _write_outputs(
