@@ -129,6 +129,8 @@ def run(
                 state = simulator.step(applied)
             if progress is not None and (k == 0 or (k + 1) % report_every == 0 or k + 1 == ticks):
                 progress((k + 1) / ticks)
+        if interrupt.pending:  # swallowed in the last tick: the run still stops as asked
+            raise KeyboardInterrupt
     except BaseException as exc:  # Ctrl-C, divergence, any error: keep what ran
         _keep_partial(exc, recorder.log(), k, tick_time)
         raise

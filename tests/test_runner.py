@@ -232,6 +232,10 @@ def test_a_ctrl_c_swallowed_inside_a_tick_still_stops_the_run(arm6):
         with pytest.raises(KeyboardInterrupt) as info:
             run(controller, _integrator(arm6), 1.0, on_tick=swallowing)
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ticks.clear()
+        with pytest.raises(KeyboardInterrupt):  # swallowed in the last tick (the 5th of 5)
+            run(Controller(arm6, Stack([[JointPosture()]])), _integrator(arm6), 0.01,
+                on_tick=swallowing)  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, inherited)
     assert info.value.stopped_tick == 5 and len(ticks) == 5
