@@ -141,7 +141,7 @@ def collision_figure(result: ScenarioResult, path: Path) -> None:
 def run_job(job: Job) -> Path:
     """Run ``job``, write its folder (figures, paper.png, metrics.json); returns the folder."""
     result = run_scenario(job.scenario, simulator=job.simulator, robot=job.robot, out=job.folder)
-    for name in ("log.npz", "log.csv"):
+    for name in ("log.npz", "log.csv", "report.html"):  # the docs show the figures themselves
         (job.folder / name).unlink(missing_ok=True)
     if job.scenario == COLLISION:
         measurements = collision_measurements(result)

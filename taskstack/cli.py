@@ -161,16 +161,18 @@ def _faults(args: argparse.Namespace) -> Faults | None:
 
 
 def _run_params(texts: Sequence[str]) -> dict[str, float]:
-    """``--param NAME=VALUE`` of a run: one number each."""
+    """``--param NAME=VALUE`` of a run: one number each (the sweep's grammar, one value)."""
+    from taskstack.sweep import Axis
+
     params = {}
     for text in texts:
-        name, sep, value = text.partition("=")
         try:
-            params[name.strip()] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep or not name.strip():
+            axis = Axis.parse(text)
+        except TaskError:
+            axis = None
+        if axis is None or len(axis.values) != 1:
             raise TaskError(f"--param takes NAME=VALUE (one number), got {text!r}")
+        params[axis.name] = axis.values[0]
     return params
 
 
