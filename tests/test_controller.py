@@ -13,7 +13,6 @@ from taskstack.plugins import registry
 from taskstack.references import MinimumJerk
 from taskstack.robots import load
 from taskstack.runner import run
-from taskstack.scenarios import ScenarioContext
 from taskstack.tasks import JointPosture, Orientation, Pose, Position
 
 DT = 0.002
@@ -233,15 +232,14 @@ def test_fast_engine_equals_reference_through_every_scenario(name):
     spec = registry().scenarios.get_obj(name)
     robot = load(spec.robot)
     dynamics = registry().dynamics.get_obj("pinocchio")(robot)
-    q0 = np.array(robot.home_q if spec.start is None else spec.start(robot), dtype=float)
-    context = ScenarioContext(robot, dynamics.model, q0, dynamics, params=dict(spec.parameters))
-    stack = spec.build(context)
+    context = spec.context(robot, dynamics)
+    q0, stack = context.q0, spec.build(context)
     fast = Controller(robot, stack, dynamics=dynamics, max_subsets=4096)
     reference = Controller(robot, stack, dynamics=dynamics, engine="reference", max_subsets=4096)
     sim = registry().simulators.get_obj("integrator")(robot, dt=spec.control_period)
     state = sim.reset(q0)
     worst, compared, transitions = 0.0, 0, 0
-    for k in range(round(spec.duration / spec.control_period)):
+    for k in range(round(spec.duration_for() / spec.control_period)):
         record = fast.compute(state.q, state.dq, state.time)
         assert record.engine.approximated == 0
         if k % 5 == 0:
@@ -269,12 +267,11 @@ def test_work_bound_in_closed_loop_is_reported():
     results = {}
     for bound in (4, 4096):
         dynamics = registry().dynamics.get_obj("pinocchio")(robot)
-        q0 = np.array(robot.home_q if spec.start is None else spec.start(robot), dtype=float)
-        context = ScenarioContext(robot, dynamics.model, q0, dynamics, params=dict(spec.parameters))
-        stack = spec.build(context)
+        context = spec.context(robot, dynamics)
+        q0, stack = context.q0, spec.build(context)
         controller = Controller(robot, stack, dynamics=dynamics, max_subsets=bound)
         sim = registry().simulators.get_obj("integrator")(robot, dt=spec.control_period)
-        log = run(controller, sim, spec.duration, control_period=spec.control_period, q0=q0)
+        log = run(controller, sim, spec.duration_for(), control_period=spec.control_period, q0=q0)
         results[bound] = (log, summarize(log, controller.model))
     bounded, exact = results[4][1], results[4096][1]
     assert exact.approximated_ticks == 0 and bounded.approximated_ticks > 0

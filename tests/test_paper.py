@@ -7,8 +7,11 @@ states, in a comment, the value measured when it was set.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from taskstack.errors import TaskError
 from taskstack.plugins import registry
+from taskstack.robots import load
 from taskstack.scenarios import ScenarioResult, run_scenario
 from taskstack.scenarios.paper import (
     PAPER_BUFFER,
@@ -202,3 +205,64 @@ def test_the_paper_faithful_law_trails_its_path_and_targets_scale():
     x_near, x_far = (r.log.x_desired["position:tool0"][-1] for r in (near, far))
     x0 = near.log.x_desired["position:tool0"][0]
     np.testing.assert_allclose(x_far - x0, 1.5 * (x_near - x0), atol=1e-12)
+
+
+def test_random_starts_and_targets_come_from_the_seed_and_stay_in_their_windows():
+    """start_spread moves the start per joint at random, within the limit window outside its
+    buffers; target_spread moves the far end within a ball; the same seed, the same run."""
+    from taskstack.scenarios.paper import start_window
+
+    spread = {"start_spread": 0.3, "target_spread": 0.05}
+    a, b, c = (
+        run_scenario(
+            "paper_6_1_joint_limit", simulator="integrator", params=spread, seed=s, duration=0.02
+        )
+        for s in (4, 4, 5)
+    )
+    nominal = np.array(setup("6.1", "arm6").start)
+    np.testing.assert_array_equal(a.log.q[0], b.log.q[0])
+    assert np.abs(a.log.q[0] - c.log.q[0]).max() > 0.01
+    model = registry().dynamics.get_obj("pinocchio")(load("arm6")).model
+    lower, upper = start_window("6.1", model, load("arm6").home_q)
+    np.testing.assert_allclose(lower, -(PAPER_LIMIT - PAPER_BUFFER) * np.ones(6))
+    for run in (a, c):
+        q0 = run.log.q[0]
+        assert np.all(q0 >= lower - 1e-12) and np.all(q0 <= upper + 1e-12)
+        assert 0 < np.abs(q0 - nominal).max() <= 0.3 + 1e-12
+    # the far end: the nominal displacement from the (random) start, plus at most 0.05 m
+    full = run_scenario(
+        "paper_6_1_beyond_range", simulator="integrator", params=spread, seed=4, duration=1.6
+    )
+    x = full.log.x_desired["position:tool0"]
+    offset = x[-1] - x[0] - np.array(setup("6.1 beyond", "arm6").displacement)
+    assert 1e-4 < np.linalg.norm(offset) <= 0.05
+    with pytest.raises(TaskError, match="start_spread must be ≥ 0"):
+        run_scenario("paper_6_1_joint_limit", simulator="integrator", params={"start_spread": -1})
+
+
+def test_the_paper_schedule_stretches_the_timeline():
+    """schedule=14: the paper's 14 s runs, every time of the path stretched by 14 / 3.4 (6.1)."""
+    short = run_scenario("paper_6_1_joint_limit", simulator="integrator", duration=1.0)
+    long = run_scenario(
+        "paper_6_1_joint_limit", simulator="integrator", params={"schedule": 14}, duration=4.0
+    )
+    scale = 14 / 3.4
+    t = short.log.time[::50]
+    x_long = long.log.x_desired["position:tool0"]
+    stretched = np.array(
+        [x_long[np.argmin(np.abs(long.log.time - scale * ti))] for ti in t]
+    )  # the long run's ticks nearest to scale · t (≤ 1 ms apart)
+    np.testing.assert_allclose(stretched, short.log.x_desired["position:tool0"][::50], atol=2e-4)
+    spec = registry().scenarios.get_obj("paper_6_1_joint_limit")
+    assert spec.duration_for({"schedule": 14.0}) == 14.0 and spec.duration_for() == 3.4
+    with pytest.raises(TaskError, match="schedule must be ≥ 0"):
+        run_scenario("paper_6_1_joint_limit", simulator="integrator", params={"schedule": -1})
+
+
+def test_the_limit_figures_over_every_joint():
+    """limit_margin_all / velocity_reversals_all / joints_in_buffer: in 6.1 only the base enters
+    its buffer, so they equal the guarded joint's."""
+    m = paper_measurements(_run("paper_6_1_joint_limit"))
+    assert m["joints_in_buffer"] == 1
+    assert m["limit_margin_all"] == m["limit_margin"]
+    assert m["velocity_reversals_all"] == m["velocity_reversals"]

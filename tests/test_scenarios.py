@@ -10,6 +10,7 @@ import pytest
 
 from taskstack.errors import DataError, TaskError, TaskstackError, UnknownNameError
 from taskstack.plugins import registry
+from taskstack.robots import load
 from taskstack.scenarios import Scenario, run_scenario
 from taskstack.scenarios.viewer import live_view
 from taskstack.stack import Stack
@@ -58,11 +59,42 @@ def test_custom_scenario_and_context():
         seen["q0"] = context.q0
         return Stack([[JointPosture(context.q0 + 0.05)]])
 
-    custom = Scenario(build, duration=0.5, start=lambda robot: robot.home_q + 0.1)
+    custom = Scenario(build, duration=0.5, start=lambda context: context.q0 + 0.1)
     result = run_scenario(custom, simulator="integrator")
     np.testing.assert_allclose(result.log.q[0], seen["q0"])
+    np.testing.assert_allclose(seen["q0"], load("arm6").home_q + 0.1)
     assert np.abs(result.log.q[-1] - (seen["q0"] + 0.05)).max() < 1e-3
     assert seen["tool"].shape == (3,)
+
+
+def test_start_and_duration_from_parameters():
+    """A start drawn from the run's parameters and seed, a duration set by a parameter."""
+
+    def start(context):
+        return context.q0 + context.rng.uniform(-1, 1, 6) * context.param("spread")
+
+    custom = Scenario(
+        lambda context: Stack([[JointPosture(context.q0)]]),
+        duration=lambda params: params["ticks"] * 0.002,
+        start=start,
+        parameters={"spread": 0.0, "ticks": 5.0},
+    )
+    home = load("arm6").home_q
+    still = run_scenario(custom, simulator="integrator")
+    np.testing.assert_allclose(still.log.q[0], home)
+    assert len(still.log.time) == 5
+    a, b, c = (
+        run_scenario(custom, simulator="integrator", params={"spread": 0.1, "ticks": 8}, seed=s)
+        for s in (1, 1, 2)
+    )
+    assert len(a.log.time) == 8
+    np.testing.assert_array_equal(a.log.q[0], b.log.q[0])
+    assert 0 < np.abs(a.log.q[0] - home).max() <= 0.1
+    assert np.abs(a.log.q[0] - c.log.q[0]).max() > 1e-3
+    assert len(run_scenario(custom, simulator="integrator", duration=0.004).log.time) == 2
+    bad = Scenario(custom.build, duration=0.1, start=lambda context: context.q0[:3])
+    with pytest.raises(TaskError, match=r"6 finite joint angles"):
+        run_scenario(bad, simulator="integrator")
 
 
 def test_errors(monkeypatch):

@@ -81,11 +81,14 @@ class Scenario:
 
     Attributes:
         build: ``ScenarioContext -> Stack``, called once per run (fresh tasks each time).
-        duration: s.
+        duration: s, or ``parameters -> s`` where a parameter sets it (the paper scenarios'
+            ``schedule``); the run's ``duration`` overrides either.
         robot: default robot name (``run_scenario(robot=...)`` overrides it).
         control_period: s (the paper's 500 Hz by default).
         sim_dt: simulator step, s; a whole divisor of control_period (default: equal to it).
-        start: optional ``RobotDescription -> q0`` (rad); default the robot's home configuration.
+        start: optional ``ScenarioContext -> q0`` (n,), rad, given the context with ``q0`` the
+            robot's home configuration (its ``params`` and ``rng`` can place a random start);
+            default the home configuration.
         friction: joint friction applied in simulation (see JointFriction); None: none.
         summary: one line for ``taskstack list``.
         parameters: what a run (and a sweep, :mod:`taskstack.sweep`) may set, name → default;
@@ -97,15 +100,41 @@ class Scenario:
     """
 
     build: Callable[[ScenarioContext], Stack]
-    duration: float
+    duration: float | Callable[[Mapping[str, float]], float]
     robot: str = "arm6"
     control_period: float = 0.002
     sim_dt: float | None = None
-    start: Callable[[RobotDescription], np.ndarray] | None = None
+    start: Callable[[ScenarioContext], np.ndarray] | None = None
     friction: JointFriction | None = None
     summary: str = ""
     parameters: Mapping[str, float] = field(default_factory=dict)
     measurements: Callable[[ScenarioResult], Mapping[str, object]] | None = None
+
+    def duration_for(self, params: Mapping[str, float] | None = None) -> float:
+        """The run's length, s, with ``params`` over the scenario's defaults."""
+        values = {**self.parameters, **(params or {})}
+        return as_positive(
+            "duration", self.duration(values) if callable(self.duration) else self.duration
+        )
+
+    def context(
+        self,
+        robot: RobotDescription,
+        dynamics: DynamicsBackend,
+        params: Mapping[str, float] | None = None,
+        seed: int | None = None,
+    ) -> ScenarioContext:
+        """What ``build`` gets for a run on ``robot`` (``dynamics``: a dynamics backend of it):
+        ``params`` over the scenario's defaults, ``rng`` seeded by ``seed`` (None: 0), and the
+        start configuration placed (``start``, given the home configuration, may draw from it)."""
+        context = ScenarioContext(
+            robot, dynamics.model, np.array(robot.home_q, dtype=float), dynamics,
+            params={**self.parameters, **(params or {})},
+            rng=np.random.default_rng(0 if seed is None else seed),
+        )  # fmt: skip
+        if self.start is None:
+            return context
+        return dataclasses.replace(context, q0=_start(self.start, context))
 
 
 #: Parameters every scenario takes: the run's duration (s) and the faults
@@ -177,15 +206,11 @@ def run_scenario(
     faults = _faults(faults, values, seed)
     description = load_robot(spec.robot if robot is None else robot)
     controller_dynamics = registry().dynamics.get_obj(dynamics)(description)
-    q0 = np.array(
-        description.home_q if spec.start is None else spec.start(description), dtype=float
-    )
     scenario_params = {k: v for k, v in values.items() if k in spec.parameters}
-    context = ScenarioContext(
-        description, controller_dynamics.model, q0, controller_dynamics,
-        params={**spec.parameters, **scenario_params},
-        rng=np.random.default_rng(0 if seed is None else seed),
-    )  # fmt: skip
+    context = spec.context(description, controller_dynamics, scenario_params, seed)
+    q0 = context.q0
+    if duration is None:
+        duration = spec.duration_for(scenario_params)
     stack = spec.build(context)
     controller = Controller(
         description, stack, dynamics=controller_dynamics, torque_limits=torque_limits
@@ -207,7 +232,7 @@ def run_scenario(
         log = run(
             controller,
             sim,
-            spec.duration if duration is None else as_positive("duration", duration),
+            as_positive("duration", duration),
             control_period=spec.control_period,
             q0=q0,
             on_tick=on_tick,
@@ -242,6 +267,20 @@ def run_scenario(
             files.extend(figures)
             files.append(write_report(folder, title, metrics.table(), figures))
     return ScenarioResult(name, description.name, simulator, log, metrics, tuple(files))
+
+
+def _start(
+    start: Callable[[ScenarioContext], np.ndarray], context: ScenarioContext
+) -> np.ndarray:
+    """The scenario's start configuration, checked: (n,) and finite."""
+    q0 = np.array(start(context), dtype=float)
+    n = len(context.model.joint_names)
+    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+        raise TaskError(
+            f"the scenario's start must be {n} finite joint angles (rad) for "
+            f"{context.robot.name!r}, got {q0!r}"
+        )
+    return q0
 
 
 def _parameters(spec: Scenario, name: str, params: Mapping[str, float] | None) -> dict[str, float]:

@@ -195,8 +195,45 @@ def setup(experiment: str, robot: str) -> Setup:
     return table.get(robot, table["*"])
 
 
-def _start(experiment: str) -> Callable[[RobotDescription], np.ndarray]:
-    def start(robot: RobotDescription) -> np.ndarray:
+def timeline(experiment: str, params: Mapping[str, float]) -> Timeline:
+    """The experiment's :data:`TIMELINES` entry, stretched to last ``params["schedule"]`` s
+    (14: the paper's runs) when that is > 0."""
+    base = TIMELINES[experiment]
+    length = params.get("schedule", 0.0)
+    if length < 0:
+        raise TaskError(f"schedule must be ≥ 0 s (0: the short schedule), got {length}")
+    if length == 0:
+        return base
+    k = length / base.duration
+    return Timeline(
+        base.out_start * k,
+        base.out_end * k,
+        None if base.back_start is None else base.back_start * k,
+        None if base.back_end is None else base.back_end * k,
+        length,
+    )
+
+
+#: Experiments with the joint-limit window (a joint-limit task or the potential field).
+LIMITED = ("6.1", "6.1 beyond", "6.3")
+
+
+def start_window(
+    experiment: str, model: ModelInfo, home: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where a start may lie (n,), rad: inside the limit window and outside its buffers in the
+    experiments with limits (:data:`LIMITED`), else inside the robot's range shrunk by the
+    buffer width."""
+    if experiment in LIMITED:
+        lower, upper = paper_limits(setup(experiment, model.name), model, home)
+    else:
+        lower, upper = model.position_lower, model.position_upper
+    return lower + PAPER_BUFFER, upper - PAPER_BUFFER
+
+
+def _start(experiment: str) -> Callable[[ScenarioContext], np.ndarray]:
+    def start(context: ScenarioContext) -> np.ndarray:
+        robot = context.robot
         chosen = setup(experiment, robot.name).start
         q0 = robot.home_q if chosen is None else np.array(chosen, dtype=float)
         if q0.shape != robot.home_q.shape:
@@ -204,6 +241,12 @@ def _start(experiment: str) -> Callable[[RobotDescription], np.ndarray]:
                 f"the {experiment} setup for {robot.name!r} starts from {q0.shape[0]} joints; the "
                 f"robot has {robot.home_q.shape[0]}"
             )
+        spread = context.param("start_spread")
+        if spread < 0:
+            raise TaskError(f"start_spread must be ≥ 0 rad, got {spread}")
+        if spread > 0:
+            lower, upper = start_window(experiment, context.model, robot.home_q)
+            q0 = np.clip(q0 + context.rng.uniform(-spread, spread, q0.shape), lower, upper)
         return q0
 
     return start
@@ -222,13 +265,20 @@ def _tool_tasks(
     context: ScenarioContext, spec: Setup, timeline: Timeline
 ) -> tuple[Orientation, Position]:
     """The tool's orientation, held, and its position following the setup's path (its far end
-    ``target_scale`` times the setup's displacement; ``feedforward`` 0: the paper's law (43),
+    ``target_scale`` times the setup's displacement, moved by a random point within
+    ``target_spread`` m; ``feedforward`` 0: the paper's law (43),
     without the path's velocity and acceleration). The paper's stacks fade singular directions
     only where it says (the position level of 6.2 and 6.3, with its thresholds): the automatic
     filter of frame tasks is off here."""
     start = context.frame()
     p0 = np.array(start.position_in_world)
     far = p0 + context.param("target_scale") * np.array(spec.displacement)
+    spread = context.param("target_spread")
+    if spread < 0:
+        raise TaskError(f"target_spread must be ≥ 0 m, got {spread}")
+    if spread > 0:  # a point drawn uniformly in the ball of that radius around the far end
+        direction = context.rng.normal(size=3)
+        far += spread * context.rng.uniform() ** (1 / 3) * direction / np.linalg.norm(direction)
     path = ThereAndBack(p0, far, timeline)
     tool = context.robot.tool_frame
     feedforward = bool(context.param("feedforward"))  # 0: the paper's law (43)
@@ -249,7 +299,7 @@ def paper_stack(
     field, or None) > orientation > position (with the experiment's SingularFilter if
     ``singular``) > joint posture."""
     spec = setup(experiment, context.robot.name)
-    orientation, position = _tool_tasks(context, spec, TIMELINES[experiment])
+    orientation, position = _tool_tasks(context, spec, timeline(experiment, context.params))
     levels = [] if limits is None else [Level([limits], name="limits")]
     levels += [
         Level([orientation], name="orientation"),
@@ -346,6 +396,8 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
             "velocity_reversals": velocity_reversals(dq, inside),
             "max_activation": None if h is None else float(np.nanmax(h)),
         }
+    if experiment in LIMITED:
+        out |= _all_joints(log, spec, dynamics.model, robot.home_q)
     if log.singular_values:
         sigma = log.singular_values["position"][:, 0]
         h = log.singular_activation["position"][:, 0]
@@ -360,6 +412,23 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
     return out
 
 
+def _all_joints(
+    log: RunLog, spec: Setup, model: ModelInfo, home: np.ndarray
+) -> dict[str, Any]:
+    """The limit figures over every joint (a random start or target can drive any joint into its
+    buffer): the closest approach to a limit of the window (rad, < 0: crossed), the velocity
+    reversals in the buffers summed over the joints, and how many joints entered one."""
+    lower, upper = paper_limits(spec, model, home)
+    inside = in_buffer(log.q, lower, upper, PAPER_BUFFER)
+    return {
+        "limit_margin_all": float(np.minimum(log.q - lower, upper - log.q).min()),
+        "velocity_reversals_all": sum(
+            velocity_reversals(log.dq[:, j], inside[:, j]) for j in range(log.q.shape[1])
+        ),
+        "joints_in_buffer": int(inside.any(axis=0).sum()),
+    }
+
+
 def paper_scenario(
     build: Callable[[ScenarioContext], Stack],
     experiment: str,
@@ -371,7 +440,7 @@ def paper_scenario(
     reads, and the paper's measurements."""
     return Scenario(
         build,
-        duration=TIMELINES[experiment].duration,
+        duration=lambda params: timeline(experiment, params).duration,
         start=_start(experiment),
         summary=summary,
         parameters={**PAPER_PARAMETERS, **(parameters or {})},
@@ -380,9 +449,19 @@ def paper_scenario(
 
 
 #: Every paper scenario's parameters: the tool's target as a multiple of the setup's displacement
-#: (> 1: further beyond the joint's range), and the position law (1: with the path's velocity
-#: and acceleration fed forward; 0: the paper's law (43), which trails a moving target).
-PAPER_PARAMETERS = {"target_scale": 1.0, "feedforward": 1.0}
+#: (> 1: further beyond the joint's range) and moved by a random point within ``target_spread``
+#: (m); the start moved by up to ``start_spread`` (rad) per joint at random (within the limit
+#: window, outside its buffers: :func:`start_window`) — the draws come from the run's seed; the
+#: position law (1: with the path's velocity and acceleration fed forward; 0: the paper's law
+#: (43), which trails a moving target); and ``schedule`` (s): the run stretched to that length
+#: (14: the paper's; 0: the short schedule of :data:`TIMELINES`).
+PAPER_PARAMETERS = {
+    "target_scale": 1.0,
+    "target_spread": 0.0,
+    "start_spread": 0.0,
+    "feedforward": 1.0,
+    "schedule": 0.0,
+}
 
 
 JOINT_LIMIT = paper_scenario(
@@ -421,8 +500,11 @@ def register(registry: Registry) -> None:
 REVERSAL_THRESHOLD = 0.01
 
 
-def in_buffer(q: np.ndarray, lower: float, upper: float, buffer: float) -> np.ndarray:
-    """Ticks (bool, like ``q``) at which a joint is in either buffer (or beyond its limit)."""
+def in_buffer(
+    q: np.ndarray, lower: float | np.ndarray, upper: float | np.ndarray, buffer: float
+) -> np.ndarray:
+    """Ticks (bool, like ``q``: (T,) for one joint, (T, n) with limits (n,)) at which a joint is
+    in either buffer (or beyond its limit)."""
     q = np.asarray(q, dtype=float)
     return (q < lower + buffer) | (q > upper - buffer)
 
