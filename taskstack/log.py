@@ -21,7 +21,7 @@ import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, TypedDict
+from typing import NamedTuple, Protocol, TypedDict
 
 import numpy as np
 
@@ -36,6 +36,15 @@ class _Recorded(TypedDict, total=False):
     subsets: np.ndarray
     approximated: np.ndarray
     over_limit: np.ndarray
+    q_true: np.ndarray
+    dq_true: np.ndarray
+
+
+class JointTrajectory(NamedTuple):
+    """Joint angles and velocities of every tick, (T, n), rad and rad/s."""
+
+    q: np.ndarray
+    dq: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -63,6 +72,9 @@ class RunLog:
             work bound was reached (0: exact IDVA; empty if not recorded).
         over_limit: (T, n) bool, the joints whose torque limit the stack's torque exceeded at
             each tick, before any enforcement (empty if not recorded).
+        q_true, dq_true: (T, n), rad and rad/s, the simulated robot's own state at each tick,
+            recorded where the controller saw another one (noise, delay: Faults); empty
+            otherwise, when ``q``, ``dq`` are that state. :meth:`robot_state` gives whichever.
     """
 
     time: np.ndarray
@@ -82,6 +94,15 @@ class RunLog:
     subsets: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     approximated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     over_limit: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    q_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    dq_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def robot_state(self) -> JointTrajectory:
+        """What the robot itself did, (T, n) rad and rad/s: ``q_true``, ``dq_true`` where they
+        were recorded, else ``q``, ``dq`` (the controller saw the true state)."""
+        if self.q_true.size:
+            return JointTrajectory(self.q_true, self.dq_true)
+        return JointTrajectory(self.q, self.dq)
 
     @property
     def task_names(self) -> tuple[str, ...]:
@@ -125,6 +146,8 @@ class RunLog:
         arrays["engine/subsets"] = np.asarray(self.subsets)
         arrays["engine/approximated"] = np.asarray(self.approximated)
         arrays["limits/over_limit"] = np.asarray(self.over_limit, dtype=bool)
+        if self.q_true.size:
+            arrays["true/q"], arrays["true/dq"] = self.q_true, self.dq_true
         path.parent.mkdir(parents=True, exist_ok=True)
         # numpy's stub lets **kwds fill allow_pickle (numpy >= 2.1); no key here is that name
         np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
@@ -208,6 +231,8 @@ class RunLog:
             recorded["approximated"] = data["engine/approximated"]
         if "limits/over_limit" in data.files:
             recorded["over_limit"] = data["limits/over_limit"]
+        if "true/q" in data.files and "true/dq" in data.files:
+            recorded["q_true"], recorded["dq_true"] = data["true/q"], data["true/dq"]
         return cls(
             time=data["time"],
             q=data["q"],
@@ -265,6 +290,13 @@ class RunLog:
             problems.append(
                 f"limits/over_limit has shape {self.over_limit.shape}, expected ({ticks}, {n})"
             )
+        if self.q_true.size or self.dq_true.size:
+            for key in ("q_true", "dq_true"):
+                if getattr(self, key).shape != (ticks, n):
+                    problems.append(
+                        f"true/{key[:-5]} has shape {getattr(self, key).shape}, "
+                        f"expected ({ticks}, {n})"
+                    )
         for key in ("q", "dq", "tau"):
             if getattr(self, key).shape != (ticks, n):
                 problems.append(
@@ -395,10 +427,12 @@ class LogRecorder:
         approximated: int = 0,
         singular: Iterable[tuple[str, tuple[tuple[float, float], ...]]] = (),
         over_limit: Iterable[int] = (),
+        true_state: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """One tick: the state the controller saw (time s, q rad, q̇ rad/s), its torque (N·m),
         its task records, the engine's work, (level name, (σ, h) directions) per filtered level,
-        and the indices of the joints over their torque limit."""
+        the indices of the joints over their torque limit, and the robot's own (q, q̇) where the
+        controller saw another (give it at every tick of the run or at none)."""
         k = self._ticks
         columns = self._columns
         columns.grow(k + 1)
@@ -409,6 +443,8 @@ class LogRecorder:
         columns.get("tau", n)[k] = tau
         columns.get("engine/subsets")[k] = subsets
         columns.get("engine/approximated")[k] = approximated
+        if true_state is not None:
+            columns.get("true/q", n)[k], columns.get("true/dq", n)[k] = true_state
         over = columns.get("limits/over_limit", n)
         over[k] = 0.0
         for j in over_limit:
@@ -489,5 +525,7 @@ class LogRecorder:
             subsets=column("engine/subsets").astype(int),
             approximated=column("engine/approximated").astype(int),
             over_limit=column("limits/over_limit", self._n) > 0.0,
+            q_true=arrays.get("true/q", np.zeros((0, 0))),
+            dq_true=arrays.get("true/dq", np.zeros((0, 0))),
             **per_task,
         )

@@ -210,12 +210,14 @@ def summarize(
 
     ``effort_limit``: the torque limits (n,), N·m, the run's controller used
     (``controller.torque_limits.limit``: the URDF's with ``Controller(effort_limits=...)``
-    over them); None: the model's (the URDF's)."""
+    over them); None: the model's (the URDF's). The joint figures (limit margins, speeds) are
+    the robot's own (:meth:`RunLog.robot_state`), whatever the controller saw."""
     limit = model.effort_limit if effort_limit is None else _effort_limit(effort_limit, model.nv)
     period = float(np.median(np.diff(log.time))) if len(log.time) > 1 else 0.0
-    margin = np.minimum(log.q - model.position_lower, model.position_upper - log.q).min(axis=0)
+    q, dq = log.robot_state()  # the robot's own, not a noisy or late view of it
+    margin = np.minimum(q - model.position_lower, model.position_upper - q).min(axis=0)
     max_tau = np.abs(log.tau).max(axis=0)
-    speed = np.abs(log.dq) / model.velocity_limit  # (T, n); 0 where a joint has no limit
+    speed = np.abs(dq) / model.velocity_limit  # (T, n); 0 where a joint has no limit
     tasks = {}
     for name in log.task_names:
         h = np.nan_to_num(log.activation[name])

@@ -88,6 +88,8 @@ def run(
     recorder = LogRecorder(simulator.joint_names, capacity=min(ticks, LogRecorder.CHUNK))
     names = list(simulator.joint_names)
     feedback = None if faults is None else faults.feedback(len(names))
+    # the log keeps the robot's own state too where the controller sees another one
+    alters_state = faults is not None and bool(faults.q_noise or faults.dq_noise or faults.delay)
     ceiling = controller.torque_limits.limit if saturate else None
     report_every = max(1, ticks // 20)
     k, tick_time = 0, state.time
@@ -118,6 +120,7 @@ def run(
                     if controller.singular_filter(level) is not None
                 ],
                 [names.index(joint) for joint in record.over_limit],
+                (state.q, state.dq) if alters_state else None,
             )
             if on_tick is not None:
                 on_tick(record)

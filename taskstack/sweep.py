@@ -194,7 +194,13 @@ def run_point(job: _Job) -> dict[str, Any]:
     row["joint_limit_margin"] = min(metrics.joint_limit_margin.values())
     spec = registry().scenarios.get_obj(job.scenario)
     if spec.measurements is not None:  # the experiment's own figures
-        for name, value in spec.measurements(result).items():
+        try:
+            measured = spec.measurements(result)
+        except Exception as exc:  # the run's metrics stand; the row runs again once fixed
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            row |= {"status": "error", "message": f"measurements: {type(exc).__name__}: {first}"}
+            measured = {}
+        for name, value in measured.items():
             if isinstance(value, bool | int | float) or value is None:
                 row[f"measured/{name}"] = value
     for task, figures in metrics.tasks.items():

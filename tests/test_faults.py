@@ -116,3 +116,23 @@ def test_the_scaled_copy_points_at_existing_meshes_and_heals_a_broken_cache():
     again = Faults(mass_scale=1.1).simulated(robot)
     assert again.urdf_path == copy.urdf_path
     assert ET.parse(again.urdf_path).getroot().tag == "robot"  # rewritten, not trusted
+
+
+def test_the_log_keeps_the_robots_own_state_under_noise_and_delay():
+    """With noise or delay the log holds what the controller saw (q, dq) and what the robot did
+    (q_true, dq_true); the metrics' joint figures are the robot's. Without them, one state only."""
+    from taskstack.metrics import summarize
+
+    clean = run_scenario("pose_step", simulator="integrator", duration=0.2,
+                         faults=Faults(mass_scale=1.1))  # fmt: skip
+    assert clean.log.q_true.size == 0
+    noisy = run_scenario("pose_step", simulator="integrator", duration=0.2,
+                         faults=Faults(q_noise=0.05, delay=2, seed=1))  # fmt: skip
+    log = noisy.log
+    assert log.q_true.shape == log.q.shape and log.dq_true.shape == log.dq.shape
+    seen_error = log.q - log.q_true
+    assert 0.02 < np.std(seen_error) < 0.2  # the noise (and two ticks of delay) in what it saw
+    model = registry().dynamics.get_obj("pinocchio")(load("arm6")).model
+    figures = summarize(log, model)
+    own = np.minimum(log.q_true - model.position_lower, model.position_upper - log.q_true)
+    assert figures.joint_limit_margin == dict(zip(model.joint_names, own.min(axis=0), strict=True))

@@ -51,6 +51,24 @@ def test_npz_round_trip(tmp_path):
     assert data["q"].shape == (5, 2)
 
 
+def test_the_robots_own_state_round_trips_and_is_what_robot_state_gives(tmp_path):
+    """q_true, dq_true (recorded where the controller saw another state) load back; without them
+    robot_state() is q, dq; with arrays of the wrong shape the file is refused."""
+    import dataclasses
+
+    log = _log()
+    assert log.q_true.size == 0 and log.robot_state().q is log.q
+    true = dataclasses.replace(log, q_true=log.q + 1.0, dq_true=log.dq - 1.0)
+    back = RunLog.load(true.save_npz(tmp_path / "true.npz"))
+    np.testing.assert_array_equal(back.robot_state().q, log.q + 1.0)
+    np.testing.assert_array_equal(back.robot_state().dq, log.dq - 1.0)
+    np.testing.assert_array_equal(back.q, log.q)  # what the controller saw, kept apart
+    assert RunLog.load(log.save_npz(tmp_path / "seen.npz")).q_true.size == 0
+    bad = dataclasses.replace(log, q_true=log.q[:3], dq_true=log.dq[:3])
+    with pytest.raises(DataError, match=r"true/q has shape \(3, 2\), expected \(5, 2\)"):
+        RunLog.load(bad.save_npz(tmp_path / "bad.npz"))
+
+
 def test_csv(tmp_path):
     log = _log()
     with log.save_csv(tmp_path / "log.csv").open() as stream:

@@ -19,8 +19,12 @@ from taskstack.scenarios.paper import (
     SCENARIOS,
     in_buffer,
     paper_measurements,
+    reversals_per_stay,
+    ringing,
+    ringing_speed,
     setup,
     singular_split,
+    tool_errors,
     velocity_reversals,
 )
 
@@ -55,6 +59,15 @@ def test_velocity_reversal_definition():
     # counted: 0.2 → −0.3, −0.3 → 0.02, 0.02 → −0.02; not 0.3 → −0.3 (it left the buffer between)
     assert velocity_reversals(dq, inside) == 3
     assert velocity_reversals(np.array([0.5, 0.009, -0.009, 0.5]), np.ones(4, bool)) == 0
+    # per stay: 3 in the first (ticks 0–7), 0 in the second (tick 9); ringing: turns beyond the
+    # first of a stay
+    assert reversals_per_stay(dq, inside) == [3, 0]
+    assert ringing(dq, inside) == 2
+    once = np.array([0.3, 0.1, -0.1, -0.3, 0.2, 0.2, -0.2])  # in, turn, out; in again, turn
+    assert ringing(once, np.array([1, 1, 1, 1, 0, 1, 1], dtype=bool)) == 0
+    # how fast it rings: the largest |q̇| from the first to the last turn of a stay (tick 4 to 7)
+    assert ringing_speed(dq, inside) == 0.3
+    assert ringing_speed(once, np.array([1, 1, 1, 1, 0, 1, 1], dtype=bool)) == 0.0
     q = np.array([0.0, 0.64, -0.7, 0.8])
     np.testing.assert_array_equal(in_buffer(q, -0.78, 0.78, 0.15), [False, True, True, True])
 
@@ -266,3 +279,27 @@ def test_the_limit_figures_over_every_joint():
     assert m["joints_in_buffer"] == 1
     assert m["limit_margin_all"] == m["limit_margin"]
     assert m["velocity_reversals_all"] == m["velocity_reversals"]
+    assert m["ringing_all"] == 0  # the base turns once in its buffer, as the path comes back
+
+
+def test_the_measurements_are_of_the_robot_itself_under_noise(dynamics):
+    """Where the log holds the robot's own state (noise, delay), the tool's errors are those of
+    that state: recomputed from the logged errors' state they equal the logged errors; with noise
+    the logged (seen) limit figures differ from the measured ones, which are the robot's."""
+    import dataclasses
+
+    run = _run("paper_6_1_joint_limit")
+    log = run.log
+    own = dataclasses.replace(log, q_true=log.q, dq_true=log.dq)
+    arm6 = load("arm6")
+    logged, recomputed = tool_errors(log, arm6, dynamics), tool_errors(own, arm6, dynamics)
+    np.testing.assert_allclose(recomputed.position, logged.position, atol=1e-9)
+    np.testing.assert_allclose(recomputed.orientation, logged.orientation, atol=1e-9)
+    noisy = run_scenario("paper_6_1_joint_limit", simulator="integrator",
+                         params={"dq_noise": 0.02, "q_noise": 1e-3}, seed=2)  # fmt: skip
+    m = paper_measurements(noisy)
+    j = noisy.log.joint_names.index("base_yaw")
+    q_own = noisy.log.q_true[:, j]
+    assert m["limit_margin"] == pytest.approx(min(PAPER_LIMIT - q_own.max(), q_own.min() + PAPER_LIMIT))
+    seen = velocity_reversals(noisy.log.dq[:, j], in_buffer(noisy.log.q[:, j], -0.78, 0.78, 0.15))
+    assert seen > 10 * max(m["velocity_reversals"], 1)  # the noise reverses what it saw, not the arm

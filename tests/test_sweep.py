@@ -141,3 +141,30 @@ def test_a_sweep_checks_its_names_first_and_resumes_from_what_it_can_read(tmp_pa
     again = sweep("pose_step", axes, simulator="integrator", out=tmp_path / "s", jobs=1,
                   plots=False)  # fmt: skip
     assert again.ran == 2 and again.rows == first.rows  # the unreadable one and the error
+
+
+def test_a_measurement_that_fails_is_the_points_error_row(tmp_path, monkeypatch):
+    """The run's metrics stand, the status says error with the measurement's exception (so a
+    rerun, once it is fixed, runs the point again), and the other points go on."""
+    import dataclasses
+
+    from taskstack.plugins import Entry, registry
+
+    spec = registry().scenarios.get_obj("pose_step")
+    calls = []
+
+    def measure(result):
+        calls.append(result)
+        if len(calls) == 1:
+            raise ValueError("no such column")
+        return {"ticks": len(result.log.time)}
+
+    fragile = dataclasses.replace(spec, measurements=measure)
+    monkeypatch.setitem(
+        registry().scenarios._entries, "fragile", Entry("fragile", fragile, "", "tests")
+    )
+    rows = sweep("fragile", STEP, simulator="integrator", out=tmp_path / "m", jobs=1,
+                 plots=False).rows  # fmt: skip
+    assert [r["status"] for r in rows] == ["error", "ok"]
+    assert rows[0]["message"] == "measurements: ValueError: no such column"
+    assert rows[0]["max_torque_step"] > 0 and rows[1]["measured/ticks"] == 100

@@ -48,10 +48,11 @@ well-conditioned directions. See ``docs/paper.md``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -65,6 +66,7 @@ from taskstack.robots import RobotDescription, load
 from taskstack.scenarios import Scenario, ScenarioContext, ScenarioResult
 from taskstack.stack import Level, Stack
 from taskstack.tasks import JointLimits, JointPosture, Orientation, Position, TaskBase
+from taskstack.tasks.frame import rotation_error
 
 #: The paper's joint limits (±, rad) and buffer width β (rad), §6.1.
 PAPER_LIMIT, PAPER_BUFFER = 0.78, 0.15
@@ -297,7 +299,7 @@ def paper_stack(
 ) -> Stack:
     """The paper's stack for ``experiment``: ``limits`` (a joint-limit task, the potential
     field, or None) > orientation > position (with the experiment's SingularFilter if
-    ``singular``) > joint posture."""
+    ``singular``, or where the parameter ``singular_filter`` is 1) > joint posture."""
     spec = setup(experiment, context.robot.name)
     orientation, position = _tool_tasks(context, spec, timeline(experiment, context.params))
     levels = [] if limits is None else [Level([limits], name="limits")]
@@ -306,7 +308,9 @@ def paper_stack(
         Level(
             [position],
             name="position",
-            singular=SingularFilter(spec.sigma_high, spec.sigma_low) if singular else None,
+            singular=SingularFilter(spec.sigma_high, spec.sigma_low)
+            if singular or context.param("singular_filter")
+            else None,
         ),
         Level([JointPosture(context.q0, kp=POSTURE_KP, kv=POSTURE_KV)], name="posture"),
     ]
@@ -363,8 +367,9 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
     robot = load(result.robot)
     dynamics = registry().dynamics.get_obj("pinocchio")(robot)
     tool = robot.tool_frame
-    error = np.linalg.norm(log.error[f"position:{tool}"], axis=1)
-    orientation = np.linalg.norm(log.error[f"orientation:{tool}"], axis=1)
+    errors = tool_errors(log, robot, dynamics)
+    error = np.linalg.norm(errors.position, axis=1)
+    orientation = errors.orientation
     active = constraint_activity(log, tool)
     out: dict[str, Any] = {
         "max_torque_step": log.max_torque_step(),
@@ -386,7 +391,7 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
     if spec.joint is not None and experiment != "6.2":
         j = log.joint_names.index(spec.joint)
         lower, upper = (limit[j] for limit in paper_limits(spec, dynamics.model, robot.home_q))
-        q, dq = log.q[:, j], log.dq[:, j]
+        q, dq = (column[:, j] for column in log.robot_state())
         inside = in_buffer(q, lower, upper, PAPER_BUFFER)
         h = log.activation.get(f"joint_limits:{spec.joint}")
         out |= {
@@ -406,7 +411,7 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
             "sigma_min": float(np.nanmin(sigma)),
             "singular_activation_min": float(np.nanmin(h)),
             "singular_activation_final": float(h[-1]),
-            "error_along_singular_max": float(split.along.max()),
+            "error_along_singular_max": float(np.nanmax(split.along)),
             "error_across_singular_max": split.across_while_tracking(),
         }
     return out
@@ -417,16 +422,48 @@ def _all_joints(
 ) -> dict[str, Any]:
     """The limit figures over every joint (a random start or target can drive any joint into its
     buffer): the closest approach to a limit of the window (rad, < 0: crossed), the velocity
-    reversals in the buffers summed over the joints, and how many joints entered one."""
+    reversals in the buffers and the :func:`ringing` (reversals beyond the first of a stay)
+    summed over the joints, the fastest :func:`ringing_speed` (rad/s), and how many joints
+    entered a buffer."""
     lower, upper = paper_limits(spec, model, home)
-    inside = in_buffer(log.q, lower, upper, PAPER_BUFFER)
+    q, dq = log.robot_state()
+    inside = in_buffer(q, lower, upper, PAPER_BUFFER)
+    joints = range(q.shape[1])
     return {
-        "limit_margin_all": float(np.minimum(log.q - lower, upper - log.q).min()),
-        "velocity_reversals_all": sum(
-            velocity_reversals(log.dq[:, j], inside[:, j]) for j in range(log.q.shape[1])
-        ),
+        "limit_margin_all": float(np.minimum(q - lower, upper - q).min()),
+        "velocity_reversals_all": sum(velocity_reversals(dq[:, j], inside[:, j]) for j in joints),
+        "ringing_all": sum(ringing(dq[:, j], inside[:, j]) for j in joints),
+        "ringing_speed_all": max(ringing_speed(dq[:, j], inside[:, j]) for j in joints),
         "joints_in_buffer": int(inside.any(axis=0).sum()),
     }
+
+
+class ToolErrors(NamedTuple):
+    """The tool's errors of a paper run at every tick: ``position`` (T, 3), m, world axes
+    (target − actual), and ``orientation`` (T,), rad (the angle from the held orientation)."""
+
+    position: np.ndarray
+    orientation: np.ndarray
+
+
+def tool_errors(log: RunLog, robot: RobotDescription, dynamics: DynamicsBackend) -> ToolErrors:
+    """The robot's own tool errors: the logged task errors, or, where the log holds the robot's
+    own state besides what the controller saw (noise, delay), those of that state — against the
+    logged path and the orientation held since the start (the paper scenarios hold the start's)."""
+    tool = robot.tool_frame
+    if not log.q_true.size:
+        return ToolErrors(
+            log.error[f"position:{tool}"],
+            np.linalg.norm(log.error[f"orientation:{tool}"], axis=1),
+        )
+    frame = dynamics.model.frame_id(tool)
+    rest = np.zeros(dynamics.model.nv)
+    poses = [dynamics.compute(q, rest, (frame,)).frame(frame) for q in log.q_true]
+    held = poses[0].rotation_in_world
+    return ToolErrors(
+        log.x_desired[f"position:{tool}"] - np.array([p.position_in_world for p in poses]),
+        np.array([np.linalg.norm(rotation_error(held, p.rotation_in_world)) for p in poses]),
+    )
 
 
 def paper_scenario(
@@ -453,14 +490,17 @@ def paper_scenario(
 #: (m); the start moved by up to ``start_spread`` (rad) per joint at random (within the limit
 #: window, outside its buffers: :func:`start_window`) — the draws come from the run's seed; the
 #: position law (1: with the path's velocity and acceleration fed forward; 0: the paper's law
-#: (43), which trails a moving target); and ``schedule`` (s): the run stretched to that length
-#: (14: the paper's; 0: the short schedule of :data:`TIMELINES`).
+#: (43), which trails a moving target); ``schedule`` (s): the run stretched to that length
+#: (14: the paper's; 0: the short schedule of :data:`TIMELINES`); ``singular_filter``: 1 puts
+#: the setup's SingularFilter on the position level in 6.1 too (0: the paper's stacks, with it
+#: in 6.2 and 6.3 only).
 PAPER_PARAMETERS = {
     "target_scale": 1.0,
     "target_spread": 0.0,
     "start_spread": 0.0,
     "feedforward": 1.0,
     "schedule": 0.0,
+    "singular_filter": 0.0,
 }
 
 
@@ -509,27 +549,68 @@ def in_buffer(
     return (q < lower + buffer) | (q > upper - buffer)
 
 
-def velocity_reversals(
+def reversal_ticks(
     dq: np.ndarray, inside: np.ndarray, threshold: float = REVERSAL_THRESHOLD
-) -> int:
-    """Velocity reversals of one joint inside its buffer.
+) -> list[list[int]]:
+    """The ticks at which one joint's velocity reverses, per uninterrupted stay in its buffer.
 
-    Within each uninterrupted stay in the buffer (``inside``, bool per tick), the ticks with
-    ``|q̇| ≤ threshold`` (rad/s) are dropped; a reversal is a pair of consecutive remaining ticks
-    whose q̇ have opposite signs: a sign change of q̇ with |q̇| > threshold on both sides.
+    Within a stay (``inside``, bool per tick) the ticks with ``|q̇| ≤ threshold`` (rad/s) are
+    dropped; a reversal is a pair of consecutive remaining ticks whose q̇ have opposite signs: a
+    sign change of q̇ with |q̇| > threshold on both sides (its tick: the second of the pair).
     """
     dq, inside = np.asarray(dq, dtype=float), np.asarray(inside, dtype=bool)
     if dq.shape != inside.shape or dq.ndim != 1:
         raise ShapeError(f"dq and inside must be (T,) arrays, got {dq.shape} and {inside.shape}")
-    count, last = 0, 0.0
-    for velocity, here in zip(dq, inside, strict=True):
+    stays: list[list[int]] = []
+    last, was_inside = 0.0, False
+    for k, (velocity, here) in enumerate(zip(dq, inside, strict=True)):
+        if here and not was_inside:
+            stays.append([])
+        was_inside = bool(here)
         if not here:
             last = 0.0
         elif abs(velocity) > threshold:
             sign = float(np.sign(velocity))
-            count += int(last != 0.0 and sign != last)
+            if last != 0.0 and sign != last:
+                stays[-1].append(k)
             last = sign
-    return count
+    return stays
+
+
+def reversals_per_stay(
+    dq: np.ndarray, inside: np.ndarray, threshold: float = REVERSAL_THRESHOLD
+) -> list[int]:
+    """Velocity reversals of one joint in each stay in its buffer (:func:`reversal_ticks`)."""
+    return [len(ticks) for ticks in reversal_ticks(dq, inside, threshold)]
+
+
+def velocity_reversals(
+    dq: np.ndarray, inside: np.ndarray, threshold: float = REVERSAL_THRESHOLD
+) -> int:
+    """Velocity reversals of one joint inside its buffer, over every stay
+    (:func:`reversal_ticks`)."""
+    return sum(reversals_per_stay(dq, inside, threshold))
+
+
+def ringing(dq: np.ndarray, inside: np.ndarray, threshold: float = REVERSAL_THRESHOLD) -> int:
+    """Reversals beyond the first of each stay in the buffer, summed: 0 for a joint that enters,
+    turns once (held, pushed back out, or leaving when the path comes back) and leaves; each
+    further turn within the same stay is an oscillation."""
+    return sum(max(n - 1, 0) for n in reversals_per_stay(dq, inside, threshold))
+
+
+def ringing_speed(
+    dq: np.ndarray, inside: np.ndarray, threshold: float = REVERSAL_THRESHOLD
+) -> float:
+    """How fast one joint oscillates in its buffer, rad/s: the largest |q̇| from the first to the
+    last reversal of a stay with two or more (0 if none rings)."""
+    dq = np.asarray(dq, dtype=float)
+    swings = [
+        float(np.abs(dq[ticks[0] : ticks[-1] + 1]).max())
+        for ticks in reversal_ticks(dq, inside, threshold)
+        if len(ticks) >= 2
+    ]
+    return max(swings, default=0.0)
 
 
 @dataclass(frozen=True)
@@ -546,6 +627,7 @@ class SingularSplit:
         sigma: σ of u, 1/kg (K,).
         along: |e · u|, m (K,): the error along the singular direction.
         across: ‖e‖ in the span of the other directions the level keeps, m (K,).
+            All three are NaN at a tick where the levels above leave the position no direction.
         rejoining: True (K,) within ``settle`` s after a joint-limit block left: the direction it
             blocked is back among the kept ones with the error it gathered, which then decays
             (the tool rejoining its path, not a failure to track across u).
@@ -558,8 +640,9 @@ class SingularSplit:
     rejoining: np.ndarray
 
     def across_while_tracking(self) -> float:
-        """Largest error across u outside the ``rejoining`` ticks, m."""
-        return float(self.across[~self.rejoining].max())
+        """Largest error across u outside the ``rejoining`` ticks, m (NaN if none)."""
+        kept = self.across[~self.rejoining]
+        return float(np.nanmax(kept)) if np.isfinite(kept).any() else math.nan
 
 
 def singular_split(
@@ -572,10 +655,11 @@ def singular_split(
 ) -> SingularSplit:
     """The :class:`SingularSplit` of ``log`` (a 6.2 or 6.3 run on ``robot``), every ``stride``
     ticks; ``dynamics`` is a dynamics backend of that robot (e.g. Pinocchio's); ``settle``, s:
-    see :attr:`SingularSplit.rejoining`."""
+    see :attr:`SingularSplit.rejoining`. The robot's own state and errors (:func:`tool_errors`)."""
     model = dynamics.model
     frame = model.frame_id(robot.tool_frame)
-    error = log.error[f"position:{robot.tool_frame}"]
+    error = tool_errors(log, robot, dynamics).position
+    q, dq = log.robot_state()
     limits = [
         (model.joint_id(name.split(":", 1)[1]), h)
         for name, h in log.activation.items()
@@ -585,7 +669,7 @@ def singular_split(
     ticks = np.arange(0, len(log.time), stride)
     sigma, along, across = (np.empty(len(ticks)) for _ in range(3))
     for i, k in enumerate(ticks):
-        state = dynamics.compute(log.q[k], log.dq[k], (frame,))
+        state = dynamics.compute(q[k], dq[k], (frame,))
         jacobian = state.frame(frame).jacobian_in_world
         above = [rows[j] for j, h in limits if h[k] > 0.0] + list(jacobian[3:])
         J = np.array(above)
@@ -596,6 +680,9 @@ def singular_split(
         kept = np.flatnonzero(
             values > 1e-9 * float(np.trace(jacobian[:3] @ state.solve_mass(jacobian[:3].T)))
         )
+        if kept.size == 0:  # the levels above take every direction of the position
+            sigma[i] = along[i] = across[i] = np.nan
+            continue
         u, others = vectors[:, kept[0]], vectors[:, kept[1:]]
         sigma[i] = values[kept[0]]
         along[i] = abs(float(error[k] @ u))
