@@ -8,9 +8,11 @@ npz keys: ``time`` (T,), ``q``, ``dq``, ``tau`` (T, n), ``joint_names`` (n,), ``
 ``x_desired/<task>`` (T, m), ``x_units/<task>`` (m,), ``kind/<task>`` (its kind, if not
 "tracking"), and per filtered level
 ``singular_values/<level>``, ``singular_activation/<level>`` (T, d), and the engine's work per tick
-``engine/subsets`` and ``engine/approximated`` (T,). CSV columns: ``time``, ``q:<joint>``,
-``dq:<joint>``, ``tau:<joint>``, ``h:<task>``, ``error:<task>:<i>``, ``x:<task>:<i>``,
-``x_desired:<task>:<i>``.
+``engine/subsets`` and ``engine/approximated`` (T,), ``limits/over_limit`` (T, n), and where
+the controller saw another state than the robot's (noise, delay) ``true/q``, ``true/dq`` (T, n).
+CSV columns: ``time``, ``q:<joint>``, ``dq:<joint>``, ``tau:<joint>`` (then ``q_true:<joint>``,
+``dq_true:<joint>`` where recorded), ``h:<task>``, ``error:<task>:<i>``, ``x:<task>:<i>``,
+``x_desired:<task>:<i>``. The task columns are what the controller saw.
 """
 
 from __future__ import annotations
@@ -158,7 +160,10 @@ class RunLog:
         path = Path(path)
         header = ["time"]
         columns = [self.time[:, None]]
-        for kind, values in (("q", self.q), ("dq", self.dq), ("tau", self.tau)):
+        joints = [("q", self.q), ("dq", self.dq), ("tau", self.tau)]
+        if self.q_true.size:  # the robot's own state, where the controller saw another
+            joints += [("q_true", self.q_true), ("dq_true", self.dq_true)]
+        for kind, values in joints:
             header += [f"{kind}:{joint}" for joint in self.joint_names]
             columns.append(values)
         for name in self.task_names:
@@ -231,7 +236,9 @@ class RunLog:
             recorded["approximated"] = data["engine/approximated"]
         if "limits/over_limit" in data.files:
             recorded["over_limit"] = data["limits/over_limit"]
-        if "true/q" in data.files and "true/dq" in data.files:
+        if "true/q" in data.files or "true/dq" in data.files:
+            if not ("true/q" in data.files and "true/dq" in data.files):
+                raise ValueError("it holds one of true/q and true/dq without the other")
             recorded["q_true"], recorded["dq_true"] = data["true/q"], data["true/dq"]
         return cls(
             time=data["time"],
@@ -412,6 +419,7 @@ class LogRecorder:
         self._widths: dict[str, int] = {}  # per-task column widths, checked every tick
         self._tasks: list[str] = []
         self._singular: list[str] = []
+        self._true_state = False  # whether the ticks carry the robot's own state
 
     def __len__(self) -> int:
         return self._ticks
@@ -443,6 +451,12 @@ class LogRecorder:
         columns.get("tau", n)[k] = tau
         columns.get("engine/subsets")[k] = subsets
         columns.get("engine/approximated")[k] = approximated
+        if (true_state is not None) != self._true_state and k > 0:
+            raise TaskError(
+                "LogRecorder.append: the robot's own state (true_state) is given at every tick "
+                f"of a run or at none; tick {k} " + ("lacks it" if self._true_state else "has it")
+            )
+        self._true_state = true_state is not None
         if true_state is not None:
             columns.get("true/q", n)[k], columns.get("true/dq", n)[k] = true_state
         over = columns.get("limits/over_limit", n)

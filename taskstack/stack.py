@@ -39,6 +39,15 @@ from taskstack.tasks.base import Task, TaskBase
 DEFAULT_RAMP = 1.0
 
 
+class _Pending(NamedTuple):
+    """A move or swap not begun: ``begin(t)`` runs at the first tick at or after ``start``."""
+
+    start: float | None
+    begin: Callable[[float], None]
+    what: str
+    task: str | None  # the task a move moves; None for a swap
+
+
 @dataclass
 class _Entry:
     task: TaskBase
@@ -119,7 +128,7 @@ class Stack:
         self._model: ModelInfo | None = None
         self._frames: tuple[int, ...] | None = None  # cache, reset whenever the tasks change
         self._now: float | None = None  # time of the last tick seen by active()
-        self._pending: list[tuple[float | None, Callable[[float], None], str]] = []  # moves, swaps
+        self._pending: list[_Pending] = []  # moves and swaps not begun yet
         #: Counts the changes of which tasks are where and fully in (what caches key on).
         self.version = 0
         for level in levels:
@@ -227,10 +236,11 @@ class Stack:
     ) -> None:
         """Ramp ``task`` (object or name) out over ``over`` s from ``at`` (None: the next tick); it
         leaves the stack when its activation reaches 0. A task still ramping in ramps out from its
-        current activation."""
+        current activation. A move of the task that has not begun is cancelled."""
         _, entry = self._find(task)
         if entry.removing:
             raise StackError(f"task {entry.task.name!r} is already being removed")
+        self._pending = [p for p in self._pending if p.task != entry.task.name]
         entry.ramp = Ramp(0.0, over, h_from=1.0, start=self._check_start(at), previous=entry.ramp)
         entry.removing = True
         self._changed()
@@ -276,7 +286,7 @@ class Stack:
             new._entries.append(_Entry(entry.task, _arrival(over, start), inserted=entry.inserted))
             self._changed()
 
-        self._schedule(start, begin, f"move of task {name!r} to level {new.name!r}")
+        self._schedule(start, begin, f"move of task {name!r} to level {new.name!r}", name)
 
     def swap(
         self, a: Level | str, b: Level | str, *, over: float = DEFAULT_RAMP, at: float | None = None
@@ -340,10 +350,10 @@ class Stack:
         if not math.isfinite(t):
             raise NonFiniteError(f"time must be finite, got {t}")
         self._now = t
-        due = [p for p in self._pending if p[0] is None or p[0] <= t]
+        due = [p for p in self._pending if p.start is None or p.start <= t]
         if due:  # moves and swaps whose time has come start now, in the order they were asked
             self._pending = [p for p in self._pending if p not in due]
-            for _, begin, what in due:
+            for _, begin, what, _task in due:
                 try:
                     begin(t)
                 except StackError as exc:
@@ -406,9 +416,16 @@ class Stack:
         self._frames = None
         self.version += 1
 
-    def _schedule(self, start: float | None, begin: Callable[[float], None], what: str) -> None:
-        """Run ``begin(t)`` at the first tick t at or after ``start`` (None: the next tick)."""
-        self._pending.append((start, begin, what))
+    def _schedule(
+        self,
+        start: float | None,
+        begin: Callable[[float], None],
+        what: str,
+        task: str | None = None,
+    ) -> None:
+        """Run ``begin(t)`` at the first tick t at or after ``start`` (None: the next tick);
+        ``task``: the task it moves (None: a swap)."""
+        self._pending.append(_Pending(start, begin, what, task))
 
     def _check_start(self, at: float | None) -> float | None:
         if at is None:

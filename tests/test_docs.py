@@ -144,4 +144,6 @@ def test_a_study_runs_resumes_and_is_copied_to_the_docs(tmp_path, monkeypatch, c
     assert "tiny: 2 points (2 run now, 0 not ok)" in out
     assert "tiny: 2 points (0 run now, 0 not ok)" in out
     table = stats.load_rows(tmp_path / "statistics" / "tiny.csv")
-    assert [r["seed"] for r in table] == ["0", "1"] and table[0] != table[1]
+    assert [r["seed"] for r in table] == ["0", "1"]
+    measured = [{k: v for k, v in r.items() if k.startswith("measured/")} for r in table]
+    assert measured[0] and measured[0] != measured[1]  # two seeds, two starts, two runs

@@ -123,9 +123,9 @@ def test_the_log_keeps_the_robots_own_state_under_noise_and_delay():
     (q_true, dq_true); the metrics' joint figures are the robot's. Without them, one state only."""
     from taskstack.metrics import summarize
 
-    clean = run_scenario("pose_step", simulator="integrator", duration=0.2,
-                         faults=Faults(mass_scale=1.1))  # fmt: skip
-    assert clean.log.q_true.size == 0
+    for fault in (Faults(mass_scale=1.1), Faults(drop=0.3)):  # the controller sees the truth
+        clean = run_scenario("pose_step", simulator="integrator", duration=0.2, faults=fault)
+        assert clean.log.q_true.size == 0
     noisy = run_scenario("pose_step", simulator="integrator", duration=0.2,
                          faults=Faults(q_noise=0.05, delay=2, seed=1))  # fmt: skip
     log = noisy.log

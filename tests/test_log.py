@@ -64,9 +64,26 @@ def test_the_robots_own_state_round_trips_and_is_what_robot_state_gives(tmp_path
     np.testing.assert_array_equal(back.robot_state().dq, log.dq - 1.0)
     np.testing.assert_array_equal(back.q, log.q)  # what the controller saw, kept apart
     assert RunLog.load(log.save_npz(tmp_path / "seen.npz")).q_true.size == 0
+    with true.save_csv(tmp_path / "true.csv").open(newline="") as stream:  # with the robot's
+        header = next(csv.reader(stream))
+    assert "q_true:a" in header and "dq_true:b" in header
     bad = dataclasses.replace(log, q_true=log.q[:3], dq_true=log.dq[:3])
     with pytest.raises(DataError, match=r"true/q has shape \(3, 2\), expected \(5, 2\)"):
         RunLog.load(bad.save_npz(tmp_path / "bad.npz"))
+
+
+def test_the_recorder_takes_the_robots_state_at_every_tick_or_none():
+    from taskstack.errors import TaskError
+    from taskstack.log import LogRecorder
+
+    recorder = LogRecorder(("a", "b"))
+    for k in range(3):
+        recorder.append(0.002 * k, np.zeros(2), np.zeros(2), np.zeros(2), {},
+                        true_state=(np.full(2, k), np.ones(2)))  # fmt: skip
+    log = recorder.log()  # a partial log as well: the ticks so far
+    np.testing.assert_array_equal(log.robot_state().q[:, 0], [0, 1, 2])
+    with pytest.raises(TaskError, match="tick 3 lacks it"):
+        recorder.append(0.006, np.zeros(2), np.zeros(2), np.zeros(2), {})
 
 
 def test_csv(tmp_path):

@@ -6,10 +6,12 @@ states, in a comment, the value measured when it was set.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from taskstack.errors import TaskError
+from taskstack.errors import TaskError, ValueRangeError
 from taskstack.plugins import registry
 from taskstack.robots import load
 from taskstack.scenarios import ScenarioResult, run_scenario
@@ -249,7 +251,7 @@ def test_random_starts_and_targets_come_from_the_seed_and_stay_in_their_windows(
     x = full.log.x_desired["position:tool0"]
     offset = x[-1] - x[0] - np.array(setup("6.1 beyond", "arm6").displacement)
     assert 1e-4 < np.linalg.norm(offset) <= 0.05
-    with pytest.raises(TaskError, match="start_spread must be ≥ 0"):
+    with pytest.raises(ValueRangeError, match="start_spread must be >= 0"):
         run_scenario("paper_6_1_joint_limit", simulator="integrator", params={"start_spread": -1})
 
 
@@ -268,7 +270,7 @@ def test_the_paper_schedule_stretches_the_timeline():
     np.testing.assert_allclose(stretched, short.log.x_desired["position:tool0"][::50], atol=2e-4)
     spec = registry().scenarios.get_obj("paper_6_1_joint_limit")
     assert spec.duration_for({"schedule": 14.0}) == 14.0 and spec.duration_for() == 3.4
-    with pytest.raises(TaskError, match="schedule must be ≥ 0"):
+    with pytest.raises(ValueRangeError, match="schedule must be >= 0"):
         run_scenario("paper_6_1_joint_limit", simulator="integrator", params={"schedule": -1})
 
 
@@ -303,3 +305,49 @@ def test_the_measurements_are_of_the_robot_itself_under_noise(dynamics):
     assert m["limit_margin"] == pytest.approx(min(PAPER_LIMIT - q_own.max(), q_own.min() + PAPER_LIMIT))
     seen = velocity_reversals(noisy.log.dq[:, j], in_buffer(noisy.log.q[:, j], -0.78, 0.78, 0.15))
     assert seen > 10 * max(m["velocity_reversals"], 1)  # the noise reverses what it saw, not the arm
+
+
+def test_the_field_and_idva_get_the_same_random_start_and_target():
+    """The same seed and spreads: the same start and the same far end for IDVA and the field
+    (the paired comparison of docs/paper.md); with or without a start spread, the same target
+    offset (the draws do not depend on the spreads)."""
+    spread = {"start_spread": 0.15, "target_spread": 0.05}
+    idva, field = (
+        run_scenario(name, simulator="integrator", params=spread, seed=7, duration=1.6)
+        for name in ("paper_6_1_beyond_range", "paper_6_1_potential_field")
+    )
+    np.testing.assert_array_equal(idva.log.q[0], field.log.q[0])
+    x = "position:tool0"
+    np.testing.assert_allclose(idva.log.x_desired[x][-1], field.log.x_desired[x][-1], atol=1e-12)
+    fixed = run_scenario("paper_6_1_beyond_range", simulator="integrator", seed=7, duration=1.6,
+                         params={"target_spread": 0.05})  # fmt: skip
+    offsets = [r.log.x_desired[x][-1] - r.log.x_desired[x][0] for r in (idva, fixed)]
+    np.testing.assert_allclose(offsets[0], offsets[1], atol=1e-12)
+
+
+def test_a_random_start_needs_a_nominal_start_inside_its_window(monkeypatch):
+    """A start inside a buffer cannot be spread (it would be moved, not drawn around); the
+    switches are 0 or 1; singular_filter=1 gives 6.1 the position level's filter."""
+    from taskstack.scenarios import paper
+
+    inside_buffer = dataclasses.replace(setup("6.1", "arm6"), start=(0.7, 0.4, 0.4, -0.4, -0.5, 0.4))
+    monkeypatch.setitem(paper.SETUPS["6.1"], "arm6", inside_buffer)
+    with pytest.raises(TaskError, match=r"not inside the window a random start is drawn in"):
+        run_scenario("paper_6_1_joint_limit", simulator="integrator", params={"start_spread": 0.1})
+    monkeypatch.undo()
+    with pytest.raises(TaskError, match=r"'singular_filter' is 0 or 1, got 0.5"):
+        run_scenario("paper_6_1_joint_limit", simulator="integrator",
+                     params={"singular_filter": 0.5})  # fmt: skip
+    filtered = run_scenario("paper_6_1_joint_limit", simulator="integrator", duration=0.1,
+                            params={"singular_filter": 1})  # fmt: skip
+    assert list(filtered.log.singular_values) == ["position"]
+    assert not _run("paper_6_1_joint_limit").log.singular_values
+
+
+def test_the_field_rings_in_its_buffer_and_idva_does_not():
+    """ringing_all / ringing_speed_all on the 6.1 comparison: the field turns again and again
+    within one stay in the buffer, IDVA does not."""
+    field = paper_measurements(_run("paper_6_1_potential_field"))
+    idva = paper_measurements(_run("paper_6_1_beyond_range"))
+    assert field["ringing_all"] >= 3 and field["ringing_speed_all"] > 0.1
+    assert idva["ringing_all"] == 0 and idva["ringing_speed_all"] == 0.0

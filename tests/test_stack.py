@@ -173,3 +173,21 @@ def test_a_move_before_the_insertion_begins_moves_the_task_whole_and_copies_are_
     stack.move("x", to="a", over=1.0)  # b again, while "x@b" is still leaving it
     with pytest.raises(StackError, match="a copy of task 'x' is still leaving level 'b'"):
         stack.advance(5.9)
+
+
+def test_removing_a_task_cancels_its_move_not_begun(dynamics):
+    """A move scheduled for later, then the task removed: the move is dropped (it would find the
+    task gone or leaving), the task ramps out where it is; another task's move still happens."""
+    lock = JointPosture(joints=["base_yaw"], name="lock")
+    other = JointPosture(joints=["wrist_pitch"], name="other")
+    stack = Stack([Level(name="top"), Level([Pose("tool0")], name="main"),
+                   Level([lock, other], name="low")])  # fmt: skip
+    stack.bind(dynamics.model)
+    stack.move(lock, to="top", over=0.2, at=1.0)
+    stack.move(other, to="top", over=0.2, at=1.0)
+    stack.advance(0.5)
+    stack.remove(lock, over=0.2)
+    for t in (0.6, 0.8, 1.0, 1.1, 1.3):
+        stack.advance(t)  # no error at 1.0, when the cancelled move was due
+    names = [[i.task.name + i.suffix for i in row] for row in stack.active(1.3)]
+    assert names == [["other"], ["pose:tool0"], []]

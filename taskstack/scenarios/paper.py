@@ -67,6 +67,7 @@ from taskstack.scenarios import Scenario, ScenarioContext, ScenarioResult
 from taskstack.stack import Level, Stack
 from taskstack.tasks import JointLimits, JointPosture, Orientation, Position, TaskBase
 from taskstack.tasks.frame import rotation_error
+from taskstack.validation import as_positive
 
 #: The paper's joint limits (±, rad) and buffer width β (rad), §6.1.
 PAPER_LIMIT, PAPER_BUFFER = 0.78, 0.15
@@ -201,9 +202,7 @@ def timeline(experiment: str, params: Mapping[str, float]) -> Timeline:
     """The experiment's :data:`TIMELINES` entry, stretched to last ``params["schedule"]`` s
     (14: the paper's runs) when that is > 0."""
     base = TIMELINES[experiment]
-    length = params.get("schedule", 0.0)
-    if length < 0:
-        raise TaskError(f"schedule must be ≥ 0 s (0: the short schedule), got {length}")
+    length = as_positive("schedule", params.get("schedule", 0.0), allow_zero=True)
     if length == 0:
         return base
     k = length / base.duration
@@ -243,13 +242,22 @@ def _start(experiment: str) -> Callable[[ScenarioContext], np.ndarray]:
                 f"the {experiment} setup for {robot.name!r} starts from {q0.shape[0]} joints; the "
                 f"robot has {robot.home_q.shape[0]}"
             )
-        spread = context.param("start_spread")
-        if spread < 0:
-            raise TaskError(f"start_spread must be ≥ 0 rad, got {spread}")
-        if spread > 0:
-            lower, upper = start_window(experiment, context.model, robot.home_q)
-            q0 = np.clip(q0 + context.rng.uniform(-spread, spread, q0.shape), lower, upper)
-        return q0
+        spread = as_positive("start_spread", context.param("start_spread"), allow_zero=True)
+        # drawn whatever the spread, so that the target's draws that follow do not depend on it
+        unit = context.rng.uniform(0.0, 1.0, q0.shape)
+        if spread == 0:
+            return q0
+        lower, upper = start_window(experiment, context.model, robot.home_q)
+        if np.any(lower > upper) or np.any(q0 < lower) or np.any(q0 > upper):
+            raise TaskError(
+                f"the {experiment} start of {robot.name!r}, {np.round(q0, 3)} rad, is not inside "
+                f"the window a random start is drawn in ({np.round(lower, 3)} to "
+                f"{np.round(upper, 3)} rad: the limits less the {PAPER_BUFFER} rad buffers); "
+                "start_spread needs a start inside it"
+            )
+        # uniform over what of [q0 − spread, q0 + spread] lies in the window, per joint
+        low, high = np.maximum(q0 - spread, lower), np.minimum(q0 + spread, upper)
+        return low + unit * (high - low)
 
     return start
 
@@ -275,19 +283,25 @@ def _tool_tasks(
     start = context.frame()
     p0 = np.array(start.position_in_world)
     far = p0 + context.param("target_scale") * np.array(spec.displacement)
-    spread = context.param("target_spread")
-    if spread < 0:
-        raise TaskError(f"target_spread must be ≥ 0 m, got {spread}")
-    if spread > 0:  # a point drawn uniformly in the ball of that radius around the far end
-        direction = context.rng.normal(size=3)
-        far += spread * context.rng.uniform() ** (1 / 3) * direction / np.linalg.norm(direction)
+    spread = as_positive("target_spread", context.param("target_spread"), allow_zero=True)
+    # a point drawn uniformly in the ball of that radius around the far end (drawn always)
+    direction, radius = context.rng.normal(size=3), context.rng.uniform() ** (1 / 3)
+    far += spread * radius * direction / np.linalg.norm(direction)
     path = ThereAndBack(p0, far, timeline)
     tool = context.robot.tool_frame
-    feedforward = bool(context.param("feedforward"))  # 0: the paper's law (43)
+    feedforward = _switch(context, "feedforward")  # off: the paper's law (43)
     return (
         Orientation(tool, np.array(start.rotation_in_world), singular=False),
         Position(tool, path, singular=False, feedforward=feedforward),
     )
+
+
+def _switch(context: ScenarioContext, name: str) -> bool:
+    """A parameter that is 0 or 1, as a bool."""
+    value = context.param(name)
+    if value not in (0.0, 1.0):
+        raise TaskError(f"parameter {name!r} is 0 or 1, got {value}")
+    return value == 1.0
 
 
 def paper_stack(
@@ -309,7 +323,7 @@ def paper_stack(
             [position],
             name="position",
             singular=SingularFilter(spec.sigma_high, spec.sigma_low)
-            if singular or context.param("singular_filter")
+            if singular or _switch(context, "singular_filter")
             else None,
         ),
         Level([JointPosture(context.q0, kp=POSTURE_KP, kv=POSTURE_KV)], name="posture"),
@@ -411,10 +425,16 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
             "sigma_min": float(np.nanmin(sigma)),
             "singular_activation_min": float(np.nanmin(h)),
             "singular_activation_final": float(h[-1]),
-            "error_along_singular_max": float(np.nanmax(split.along)),
-            "error_across_singular_max": split.across_while_tracking(),
+            "error_along_singular_max": _nanmax(split.along),
+            "error_across_singular_max": _nanmax(np.array([split.across_while_tracking()])),
         }
     return out
+
+
+def _nanmax(values: np.ndarray) -> float | None:
+    """The largest finite value, None if there is none."""
+    finite = values[np.isfinite(values)]
+    return float(finite.max()) if finite.size else None
 
 
 def _all_joints(
@@ -712,14 +732,16 @@ EXPERIMENTS = {
 def paper_figure(result: ScenarioResult, path: Path) -> Path:
     """The analogue of the paper's figure: the guarded joint (angle with its buffer and limit,
     velocity, activation), σ and h of the singular direction, and the tool's x, y, z (desired
-    dashed, actual solid, in mm from where the tool starts); legends right of the panels."""
+    dashed, actual solid, in mm from where the tool starts); legends right of the panels. The
+    robot's own joints and tool where the log holds them (noise, delay)."""
     from taskstack.plots import _pyplot
     from taskstack.robots import load
 
     plt = _pyplot()
     log, experiment = result.log, EXPERIMENTS[result.scenario]
     robot = load(result.robot)
-    model = registry().dynamics.get_obj("pinocchio")(robot).model
+    dynamics = registry().dynamics.get_obj("pinocchio")(robot)
+    model = dynamics.model
     spec = setup(experiment, result.robot)
     panels: list[str] = []
     if spec.joint is not None and experiment != "6.2":
@@ -734,15 +756,17 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
     tool = robot.tool_frame
     outside = {"fontsize": 6, "loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
     start = log.x_desired[f"position:{tool}"][0]
+    q_own, dq_own = log.robot_state()  # the robot's, not a noisy view of it
+    tool_at = log.x_desired[f"position:{tool}"] - tool_errors(log, robot, dynamics).position
     for ax, panel in zip(axes, panels, strict=True):
         if panel in ("angle", "velocity", "activation"):
             j = log.joint_names.index(spec.joint)
             lower, upper = (limit[j] for limit in paper_limits(spec, model, robot.home_q))
             if panel == "angle":
-                ax.plot(t, log.q[:, j], color="C0")
+                ax.plot(t, q_own[:, j], color="C0")
                 side = (
                     upper
-                    if abs(log.q[:, j] - upper).min() < abs(log.q[:, j] - lower).min()
+                    if abs(q_own[:, j] - upper).min() < abs(q_own[:, j] - lower).min()
                     else lower
                 )
                 edge = side - PAPER_BUFFER if side == upper else side + PAPER_BUFFER
@@ -753,7 +777,7 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
                 ax.set_ylabel(f"{spec.joint}\n[rad]", fontsize=7)
                 ax.legend(**outside)
             elif panel == "velocity":
-                ax.plot(t, log.dq[:, j], color="C1")
+                ax.plot(t, dq_own[:, j], color="C1")
                 ax.set_ylabel("velocity\n[rad/s]", fontsize=7)
             else:
                 for name, h in log.activation.items():
@@ -778,7 +802,7 @@ def paper_figure(result: ScenarioResult, path: Path) -> Path:
         else:
             i = "xyz".index(panel)
             desired = 1000 * (log.x_desired[f"position:{tool}"][:, i] - start[i])
-            actual = 1000 * (log.x[f"position:{tool}"][:, i] - start[i])
+            actual = 1000 * (tool_at[:, i] - start[i])
             ax.plot(t, desired, "--", color="k", linewidth=0.9, label="desired")
             ax.plot(t, actual, color="C0", label="actual")
             origin = round(float(start[i]), 3) + 0.0  # + 0.0: no "-0.000"
