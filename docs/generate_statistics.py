@@ -742,14 +742,14 @@ def _share_without_ringing(group: Sequence[Row]) -> float:
     return float((values(group, "measured/ringing_all") == 0).sum() / len(group))
 
 
-def _worst_orientation(group: Sequence[Row]) -> float:
-    found = values(group, "measured/orientation_error_max")
-    return 1e3 * float(found.max()) if found.size else math.nan
+def _largest(column: str, scale: float = 1.0) -> Callable[[Sequence[Row]], float]:
+    """The largest ``column`` × ``scale`` of a group's finished runs (NaN if none finished)."""
 
+    def largest(group: Sequence[Row]) -> float:
+        found = values(group, column)
+        return scale * float(found.max()) if found.size else math.nan
 
-def _largest_torque_step(group: Sequence[Row]) -> float:
-    found = values(group, "max_torque_step")
-    return float(found.max()) if found.size else math.nan
+    return largest
 
 
 def _shown(value: float, fmt: str) -> str:
@@ -768,8 +768,8 @@ def field_figure(path: Path) -> Path:
     plt = _pyplot()
     panels: tuple[tuple[str, Callable[[Sequence[Row]], float], str], ...] = (
         ("targets without ringing", _share_without_ringing, "{:.0%}"),
-        ("orientation, max [mrad]", _worst_orientation, "sig"),
-        ("torque step, max [N·m]", _largest_torque_step, "sig"),
+        ("orientation, max [mrad]", _largest("measured/orientation_error_max", 1e3), "sig"),
+        ("torque step, max [N·m]", _largest("max_torque_step"), "sig"),
     )
     fig, axes = plt.subplots(len(ROBOTS), len(panels), figsize=(12, 6.5), layout="constrained")
     for i, robot in enumerate(ROBOTS):

@@ -420,13 +420,13 @@ def paper_measurements(result: ScenarioResult) -> dict[str, Any]:
     if log.singular_values:
         sigma = log.singular_values["position"][:, 0]
         h = log.singular_activation["position"][:, 0]
-        split = singular_split(log, robot, dynamics)
+        split = singular_split(log, robot, dynamics, errors=errors)
         out |= {
             "sigma_min": float(np.nanmin(sigma)),
             "singular_activation_min": float(np.nanmin(h)),
             "singular_activation_final": float(h[-1]),
             "error_along_singular_max": _nanmax(split.along),
-            "error_across_singular_max": _nanmax(np.array([split.across_while_tracking()])),
+            "error_across_singular_max": _finite_or_none(split.across_while_tracking()),
         }
     return out
 
@@ -435,6 +435,10 @@ def _nanmax(values: np.ndarray) -> float | None:
     """The largest finite value, None if there is none."""
     finite = values[np.isfinite(values)]
     return float(finite.max()) if finite.size else None
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
 
 
 def _all_joints(
@@ -672,13 +676,15 @@ def singular_split(
     *,
     stride: int = 5,
     settle: float = 0.3,
+    errors: ToolErrors | None = None,
 ) -> SingularSplit:
     """The :class:`SingularSplit` of ``log`` (a 6.2 or 6.3 run on ``robot``), every ``stride``
     ticks; ``dynamics`` is a dynamics backend of that robot (e.g. Pinocchio's); ``settle``, s:
-    see :attr:`SingularSplit.rejoining`. The robot's own state and errors (:func:`tool_errors`)."""
+    see :attr:`SingularSplit.rejoining`. The robot's own state and errors (``errors``, if the
+    caller has them: :func:`tool_errors`)."""
     model = dynamics.model
     frame = model.frame_id(robot.tool_frame)
-    error = tool_errors(log, robot, dynamics).position
+    error = (tool_errors(log, robot, dynamics) if errors is None else errors).position
     q, dq = log.robot_state()
     limits = [
         (model.joint_id(name.split(":", 1)[1]), h)
